@@ -250,9 +250,7 @@ class Layout:
                 raise LayoutError(f"{label} has {len(flow)} rows, expected {self.height}")
             for r, line in enumerate(flow):
                 if len(line) != self.width:
-                    raise LayoutError(
-                        f"{label}[{r}] has {len(line)} characters, expected {self.width}"
-                    )
+                    raise LayoutError(f"{label}[{r}] has {len(line)} characters, expected {self.width}")
                 for c, ch in enumerate(line):
                     if ch == ".":
                         continue
@@ -287,9 +285,7 @@ class Layout:
         for cell in self.shelf_cells:
             if not self._pick_neighbours(cell):
                 r, c = divmod(int(cell), self.width)
-                raise LayoutError(
-                    f"shelf at {where(r, c)} has no free neighbouring cell to pick from"
-                )
+                raise LayoutError(f"shelf at {where(r, c)} has no free neighbouring cell to pick from")
         # Strong connectivity: every passable cell reaches the first one and is reached from it.
         root = int(self.free_cells[0])
         to_root = _bfs_to(self.next_cell, np.array([root]))[0]
@@ -327,9 +323,7 @@ def _parse_rows(rows: tuple[str, ...]) -> tuple[np.ndarray, list[IOPoint]]:
         if not isinstance(line, str):
             raise LayoutError(f"rows[{r}] must be a string, got {type(line).__name__}")
         if len(line) != width:
-            raise LayoutError(
-                f"rows[{r}] has {len(line)} characters, expected {width} like rows[0]"
-            )
+            raise LayoutError(f"rows[{r}] has {len(line)} characters, expected {width} like rows[0]")
         for c, ch in enumerate(line):
             if ch in CHAR_TO_CELL:
                 kind[r, c] = CHAR_TO_CELL[ch]
@@ -339,9 +333,7 @@ def _parse_rows(rows: tuple[str, ...]) -> tuple[np.ndarray, list[IOPoint]]:
                 io.append(IOPoint(r, c, role, is_open))
             else:
                 legend = "".join(CHARS.values()) + "".join(IO_CHARS.values())
-                raise LayoutError(
-                    f"rows[{r}] col {c}: unknown cell character {ch!r} (use one of {legend!r})"
-                )
+                raise LayoutError(f"rows[{r}] col {c}: unknown cell character {ch!r} (use one of {legend!r})")
     return kind, io
 
 
@@ -359,9 +351,7 @@ def _bfs_to(next_cell: np.ndarray, targets: np.ndarray) -> np.ndarray:
         step += 1
         reached = np.zeros_like(frontier)
         for dest in movers:
-            reached |= frontier[
-                :, dest
-            ]  # a cell is one move away if its move lands in the frontier
+            reached |= frontier[:, dest]  # a cell is one move away if its move lands in the frontier
         frontier = reached & (dist == UNREACHABLE)
         dist[frontier] = step
     return dist

@@ -48,32 +48,20 @@ class WarehouseConfig:
 
     @property
     def height(self) -> int:
-        return (
-            2 * self.border
-            + self.group_rows * self.group_depth
-            + (self.group_rows - 1) * self.aisle_width
-        )
+        return 2 * self.border + self.group_rows * self.group_depth + (self.group_rows - 1) * self.aisle_width
 
     @property
     def width(self) -> int:
-        return (
-            2 * self.border
-            + self.group_cols * self.group_width
-            + (self.group_cols - 1) * self.aisle_width
-        )
+        return 2 * self.border + self.group_cols * self.group_width + (self.group_cols - 1) * self.aisle_width
 
     def validate(self) -> None:
         """Raise :class:`LayoutError` naming the first field that cannot make a warehouse."""
         for name in ("group_rows", "group_cols", "group_depth", "group_width", "aisle_width"):
             value = getattr(self, name)
             if not isinstance(value, int) or value < 1:
-                raise LayoutError(
-                    f"warehouse field '{name}' must be an integer >= 1, got {value!r}"
-                )
+                raise LayoutError(f"warehouse field '{name}' must be an integer >= 1, got {value!r}")
         if not isinstance(self.border, int) or self.border < 0:
-            raise LayoutError(
-                f"warehouse field 'border' must be an integer >= 0, got {self.border!r}"
-            )
+            raise LayoutError(f"warehouse field 'border' must be an integer >= 0, got {self.border!r}")
 
 
 def config_from_dict(data: dict, source: str = "warehouse") -> WarehouseConfig:
@@ -81,9 +69,7 @@ def config_from_dict(data: dict, source: str = "warehouse") -> WarehouseConfig:
     known = {f.name for f in fields(WarehouseConfig)}
     unknown = sorted(set(data) - known)
     if unknown:
-        raise LayoutError(
-            f"{source}: unknown field '{unknown[0]}' (known: {', '.join(sorted(known))})"
-        )
+        raise LayoutError(f"{source}: unknown field '{unknown[0]}' (known: {', '.join(sorted(known))})")
     kwargs = dict(data)
     try:
         if "io_points" in kwargs:
@@ -94,9 +80,7 @@ def config_from_dict(data: dict, source: str = "warehouse") -> WarehouseConfig:
         if "conveyors" in kwargs:
             kwargs["conveyors"] = tuple(Rect(**r) for r in kwargs["conveyors"])
     except (TypeError, ValueError) as err:
-        raise LayoutError(
-            f"{source}: malformed io_points/chargers/pillars/conveyors: {err}"
-        ) from None
+        raise LayoutError(f"{source}: malformed io_points/chargers/pillars/conveyors: {err}") from None
     return WarehouseConfig(**kwargs)
 
 
@@ -126,9 +110,7 @@ def warehouse_rows(cfg: WarehouseConfig) -> tuple[list[str], list[str] | None, l
                 for c in range(c0, c0 + cfg.group_width):
                     grid[r][c] = CHARS[Cell.SHELF]
 
-    def put(
-        kind: str, index: int, row: int, col: int, char: str, over_shelf_ok: bool = False
-    ) -> None:
+    def put(kind: str, index: int, row: int, col: int, char: str, over_shelf_ok: bool = False) -> None:
         if not (0 <= row < h and 0 <= col < w):
             raise LayoutError(f"{kind}[{index}] at {where(row, col)} is outside the {h}x{w} grid")
         if grid[row][col] == CHARS[Cell.SHELF] and not over_shelf_ok:
@@ -139,9 +121,7 @@ def warehouse_rows(cfg: WarehouseConfig) -> tuple[list[str], list[str] | None, l
 
     io_points = cfg.io_points
     if io_points is None:
-        io_points = tuple(
-            IOPoint(r, c) for r, c in ((0, 0), (0, w - 1), (h - 1, 0), (h - 1, w - 1))
-        )
+        io_points = tuple(IOPoint(r, c) for r, c in ((0, 0), (0, w - 1), (h - 1, 0), (h - 1, w - 1)))
     for i, p in enumerate(io_points):
         if p.role not in ("input", "output"):
             raise LayoutError(f"io_points[{i}].role must be 'input' or 'output', got {p.role!r}")
