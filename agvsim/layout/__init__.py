@@ -2,6 +2,7 @@
 
 from .cells import Cell, IOPoint, Rect
 from .errors import LayoutError
+from .files import layout_from_dict, load_layout, load_movingai, resolve_layout, save_layout
 from .layout import UNREACHABLE, Layout
 from .warehouse import PRESETS, WarehouseConfig, preset
 
@@ -14,5 +15,10 @@ __all__ = [
     "LayoutError",
     "Rect",
     "WarehouseConfig",
+    "layout_from_dict",
+    "load_layout",
+    "load_movingai",
     "preset",
+    "resolve_layout",
+    "save_layout",
 ]

@@ -1,0 +1,524 @@
+"""The batched multi-AGV grid world: ``n_envs`` warehouses x ``n_agvs`` AGVs stepped as arrays.
+
+Every per-AGV quantity is an ``[n_envs, n_agvs]`` array and :meth:`GridCore.step` is array code
+over all of them; the only Python loops run over conflict-resolution rounds and over the few
+AGVs that need a parking cell or a task in the same step, never over AGVs or envs.
+
+Conflict rule (deterministic; no two AGVs ever share a cell or pass through each other):
+  1. A move into a static obstacle, off the grid or against a one-way lane is refused.
+  2. A move into a cell whose AGV stays is refused.
+  3. Two AGVs that would swap cells are both refused.
+  4. Of several AGVs moving into one cell, the one with the highest priority moves and the
+     others are refused; priority rotates every step (AGV ``(t + k) mod n`` has the k-th
+     highest priority at step ``t``), so no AGV is favoured for ever.
+  Refused AGVs stay, which can refuse the AGVs behind them; rules 2-4 repeat until nothing
+  changes. A refused AGV earns ``r_o``. Following an AGV that leaves its cell is allowed.
+
+Task life cycle of an AGV: ``LEG1`` (outbound: to the shelf's pick cell; inbound: to the input
+point), ``LEG2`` (outbound: to an output point; inbound: to the shelf), ``PARK`` (to the
+nearest free parking cell), ``IDLE``. ``r_d`` is paid at the end of ``LEG1`` and ``LEG2``.
+Without ``lifelong`` an AGV that is idle with no task left in its queue is finished.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from ..layout import Cell, Layout, LayoutError
+from ..metrics import COUNTERS, summarise
+from ..moves import N_MOVES, QUARTER_TURNS, Move
+from ..observation import Observer
+from ..reward import TERMS, as_dict, reward_terms, total
+from ..tasks import INBOUND, OUTBOUND, TaskBatch, TaskError, TaskGenerator
+from .config import GridConfig
+from .queue import TaskQueue
+
+IDLE, LEG1, LEG2, PARK = 0, 1, 2, 3
+_WAIT = int(Move.WAIT)  # a plain int: comparing arrays with an IntEnum member is slow
+PHASES = ("idle", "leg1", "leg2", "park")
+_BIG = np.float64(1e18)
+_NO_ENVS = np.zeros(0, dtype=np.int64)
+_any = np.count_nonzero  # truthy like ndarray.any(), but a third of the cost on small arrays
+
+
+@dataclass
+class StepResult:
+    """What one batched step returns (arrays over envs and AGVs)."""
+
+    obs: np.ndarray
+    """``[E, N, dim]`` float32 observations after the step (after auto-reset where it happened)."""
+    mask: np.ndarray
+    """``[E, N, 5]`` int8 action masks for the next step."""
+    reward: np.ndarray
+    """``[E, N]`` float32 total reward, the sum of ``terms``."""
+    terms: dict[str, np.ndarray]
+    """The five reward terms, each ``[E, N]``."""
+    agent_done: np.ndarray
+    """``[E, N]`` AGVs finished (parked with nothing left to do) or failed."""
+    terminated: np.ndarray
+    """``[E]`` every AGV of the env is finished or failed."""
+    truncated: np.ndarray
+    """``[E]`` the env reached ``max_steps`` first."""
+    final_envs: np.ndarray
+    """Indices of the envs whose episode ended this step (and were reset if auto-resetting)."""
+    final: dict[str, np.ndarray]
+    """Episode summaries of ``final_envs``: each metric an array over those envs."""
+
+
+class GridCore:
+    """Batched grid world. See the module docstring for the rules."""
+
+    def __init__(
+        self, layout: Layout, config: GridConfig | None = None, n_envs: int = 1, autoreset: bool = False
+    ):
+        config = config or GridConfig()
+        config.validate()
+        if n_envs < 1:
+            raise ValueError(f"n_envs must be >= 1, got {n_envs}")
+        self.layout, self.config, self.n_envs, self.autoreset = layout, config, n_envs, autoreset
+        n = config.n_agvs
+        kind = layout.kind.reshape(-1)
+        self.start_cells = layout.free_cells[kind[layout.free_cells] != Cell.IO]
+        if n > len(self.start_cells):
+            raise LayoutError(
+                f"n_agvs={n} exceeds the {len(self.start_cells)} free non-I/O cells of layout '{layout.name}'"
+            )
+        self.tasks = TaskGenerator(layout, config.tasks, n)  # bad task settings fail here
+        self.observer = Observer(layout, n, config.max_neighbours)
+        self.spec = self.observer.spec
+        self.parking = layout.parking_cells if len(layout.parking_cells) >= n else self.start_cells
+        slot = layout.target_slot
+        self.park_dist = layout.path_dist[slot[self.parking]].astype(np.float64)  # [P, cells]
+        self.io_cells = layout.io_cells
+        self.io_dist = layout.path_dist[slot[self.io_cells]].astype(np.float64)  # [n_io, cells]
+        self.next_flat = layout.next_cell.reshape(-1)
+        self.path_dist = layout.path_dist
+        self.step_time = config.cell_size / config.speed
+        self.rng = np.random.default_rng()
+        self.queue = TaskQueue(n_envs)
+        shape = (n_envs, n)
+        self.pos = np.zeros(shape, dtype=np.int64)
+        self.target = np.zeros(shape, dtype=np.int64)
+        self.target_io = np.full(shape, -1, dtype=np.int64)
+        self.phase = np.zeros(shape, dtype=np.int8)
+        self.failed = np.zeros(shape, dtype=bool)
+        self.done = np.zeros(shape, dtype=bool)
+        self.frozen = np.zeros(shape, dtype=bool)  # failed | done, kept up to date
+        self.last_dir = np.zeros(shape, dtype=np.int64)
+        self.task = {
+            "kind": np.zeros(shape, dtype=np.int8),
+            "shelf": np.zeros(shape, dtype=np.int64),
+            "io": np.full(shape, -1, dtype=np.int64),
+            "release": np.zeros(shape, dtype=np.int64),
+            "task_id": np.full(shape, -1, dtype=np.int64),
+        }
+        self._task_start = np.zeros((2, *shape))  # duty_steps and turns when the task began
+        self._quarter_turns = QUARTER_TURNS.reshape(-1)
+        self.t = np.zeros(n_envs, dtype=np.int64)
+        self.io_open = np.zeros((n_envs, len(self.io_cells)), dtype=bool)
+        self._counter_block = np.zeros((len(COUNTERS), *shape))  # rows in COUNTERS order
+        self.counters = dict(zip(COUNTERS, self._counter_block, strict=True))  # named views
+        self._increment = np.zeros((len(COUNTERS), *shape))
+        self.returns = np.zeros((len(TERMS), *shape))  # summed reward terms, TERMS order
+        self._io_changed = False
+        self._closed_io = False
+        self._env_col = np.arange(n_envs)[:, None]
+        self._cell_offset = self._env_col * layout.n_cells
+        self._agent_id = np.arange(n_envs * n).reshape(shape)  # flat id of each AGV
+        # Which AGV stands on each cell of each env (-1: nobody), kept up to date by step/reset.
+        self.occupant = np.full(n_envs * layout.n_cells, -1, dtype=np.int64)
+        self._claim = np.zeros(n_envs * layout.n_cells, dtype=np.int64)  # scratch for _resolve
+        self._agent_row = np.arange(n)[None, :]
+
+    # ================================================================== public API
+    @property
+    def n_agvs(self) -> int:
+        return self.config.n_agvs
+
+    def reset(self, seed: int | None = None, envs: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Start new episodes in the envs of boolean mask ``envs`` (all by default).
+
+        A ``seed`` reseeds the world's generator first; the same seed and actions give the same
+        episode, bit for bit. Returns observations and masks of all envs.
+        """
+        if seed is not None:
+            self.rng = np.random.default_rng(seed)
+        envs = np.ones(self.n_envs, dtype=bool) if envs is None else np.asarray(envs, dtype=bool)
+        k = int(envs.sum())
+        if k:
+            n = self.n_agvs
+            keys = self.rng.random((k, len(self.start_cells)))
+            self.occupant.reshape(self.n_envs, -1)[envs] = -1
+            self.pos[envs] = self.start_cells[np.argsort(keys, axis=1)[:, :n]]
+            self.occupant[(self.pos + self._cell_offset)[envs]] = self._agent_id[envs]
+            self.target[envs] = self.pos[envs]
+            self.target_io[envs] = -1
+            self.phase[envs] = IDLE
+            self.failed[envs] = False
+            self.done[envs] = False
+            self.frozen[envs] = False
+            self.last_dir[envs] = 0
+            self.task["task_id"][envs] = -1
+            self.t[envs] = 0
+            self.io_open[envs] = self.layout.io_open
+            self._closed_io = not self.io_open.all()
+            self._counter_block[:, envs] = 0
+            self.returns[:, envs] = 0
+            self.queue.clear(envs)
+            self.queue.add(np.flatnonzero(envs), self._new_tasks(k, np.zeros(k, dtype=np.int64)))
+            self._assign()
+        return self._observe()
+
+    def step(self, actions) -> StepResult:
+        """Advance every env by one step with ``actions`` ``[E, N]`` (``Move`` values)."""
+        cfg = self.config
+        a = np.asarray(actions, dtype=np.int64)
+        if a.shape != self.pos.shape:
+            raise ValueError(f"actions must have shape {self.pos.shape} (envs, agvs), got {a.shape}")
+        if a.view(np.uint64).max() >= N_MOVES:  # negatives read as huge unsigned values
+            raise ValueError(f"actions must be Move values 0..{N_MOVES - 1}, got {a.min()}..{a.max()}")
+        if self._io_changed:
+            self._retarget_closed_io()
+        frozen = self.frozen
+        if _any(frozen):
+            a = np.where(frozen, _WAIT, a)
+        on_duty = self.phase != IDLE  # failed and finished AGVs are always IDLE
+        pos, target = self.pos, self.target
+        dest = self.next_flat[pos * N_MOVES + a]
+        waited = a == _WAIT
+        moving = dest != pos
+        static_hit = moving != ~waited  # asked to move, but the move table kept it in place
+        refused_by_agv = self._resolve(pos, dest, moving)
+        moved = moving & ~refused_by_agv
+        new_pos = np.where(moved, dest, pos)
+
+        arrived = on_duty & (new_pos == target)
+        at_park = self.phase == PARK
+        reached = arrived & ~at_park  # end of leg 1 or leg 2
+        if self._closed_io:  # an I/O target only counts while it is open
+            has_io = self.target_io >= 0
+            reached &= ~has_io | self.io_open[self._env_col, np.maximum(self.target_io, 0)]
+        waits, refused, hits = waited & on_duty, refused_by_agv & on_duty, static_hit & on_duty
+        terms = reward_terms(
+            cfg.reward,
+            on_duty,
+            reached,
+            self._progress_distance(pos, target),
+            self._progress_distance(new_pos, target),
+            waits,
+            refused | hits,
+        )
+        self.returns += terms
+        self._count(a, moved, waits, refused, hits, on_duty)
+        if _any(moved):
+            mover_id = self._agent_id[moved]
+            self.occupant[(pos + self._cell_offset)[moved]] = -1
+            self.occupant[(new_pos + self._cell_offset)[moved]] = mover_id
+        self.pos = new_pos
+        self.t += 1
+        parked = arrived & at_park
+        if _any(reached) or _any(parked):
+            self._advance(reached, parked)
+        self._assign()
+
+        agent_done = self.frozen.copy()
+        terminated = agent_done.all(axis=1)
+        truncated = (self.t >= cfg.max_steps) & ~terminated
+        ended = terminated | truncated
+        final_envs, final = _NO_ENVS, {}
+        if _any(ended):
+            final_envs = np.flatnonzero(ended)
+            final = self.episode_metrics(final_envs)
+            if self.autoreset:
+                self.reset(envs=ended)
+        obs, mask = self._observe()
+        return StepResult(
+            obs, mask, total(terms), as_dict(terms), agent_done, terminated, truncated, final_envs, final
+        )
+
+    def observe(self) -> tuple[np.ndarray, np.ndarray]:
+        """Observations and masks of the current state (fresh arrays)."""
+        return self._observe()
+
+    def episode_metrics(self, envs) -> dict[str, np.ndarray]:
+        """Route metrics and reward terms so far (fleet totals), one entry per env of ``envs``."""
+        envs = np.atleast_1d(envs)
+        counters = {k: v[envs] for k, v in self.counters.items()}
+        out = summarise(counters, self.returns[:, envs], self.step_time, self.config.turn_time)
+        out["steps"] = self.t[envs].astype(np.float64)
+        return out
+
+    def agent_metrics(self, env: int) -> dict[str, np.ndarray]:
+        """Per-AGV counters of env ``env`` (copies)."""
+        return {k: v[env].copy() for k, v in self.counters.items()}
+
+    # ------------------------------------------------------------------ events
+    def insert_task(
+        self, env: int, shelf: int, kind: int = OUTBOUND, io: int = -1, release: int | None = None
+    ):
+        """Add a task to env ``env``'s queue while running; an idle AGV takes it at the next step."""
+        self._check_env(env)
+        if not 0 <= shelf < self.layout.n_shelves:
+            raise TaskError(f"insert_task: shelf {shelf} is out of range 0..{self.layout.n_shelves - 1}")
+        if kind not in (OUTBOUND, INBOUND):
+            raise TaskError(f"insert_task: kind must be OUTBOUND (0) or INBOUND (1), got {kind}")
+        want_output = kind == OUTBOUND
+        if io >= 0 and (io >= len(self.io_cells) or self.layout.io_is_output[io] != want_output):
+            raise TaskError(f"insert_task: io {io} is not an {'output' if want_output else 'input'} point")
+        if io < 0 and not (self.layout.io_is_output == want_output).any():
+            raise TaskError(
+                f"insert_task: layout '{self.layout.name}' has no {'output' if want_output else 'input'} point"
+            )
+        rel = int(self.t[env]) if release is None else int(release)
+        one = lambda v, dt: np.array([[v]], dtype=dt)  # noqa: E731
+        batch = TaskBatch(
+            one(kind, np.int8), one(shelf, np.int64), one(io, np.int64), one(rel, np.int64), one(True, bool)
+        )
+        self.queue.add(np.array([env]), batch)
+
+    def fail_agv(self, env: int, agv: int) -> None:
+        """AGV ``agv`` breaks down: it stops where it is, becomes an obstacle, and its task goes back to the queue."""
+        self._check_env(env)
+        if not 0 <= agv < self.n_agvs:
+            raise ValueError(f"fail_agv: agv {agv} is out of range 0..{self.n_agvs - 1}")
+        if self.failed[env, agv]:
+            return
+        if self.phase[env, agv] in (LEG1, LEG2):
+            t = self.task
+            self.queue.push_back(
+                env,
+                t["kind"][env, agv],
+                t["shelf"][env, agv],
+                t["io"][env, agv],
+                int(self.t[env]),
+                t["task_id"][env, agv],
+            )
+        self.failed[env, agv] = True
+        self.frozen[env, agv] = True
+        self.phase[env, agv] = IDLE
+        self.target[env, agv] = self.pos[env, agv]
+        self.target_io[env, agv] = -1
+        self.task["task_id"][env, agv] = -1
+
+    def set_io(self, env: int, io: int, open: bool) -> None:
+        """Open or close I/O point ``io``; AGVs heading to a closed point turn to the nearest open one."""
+        self._check_env(env)
+        if not 0 <= io < len(self.io_cells):
+            raise ValueError(f"set_io: io {io} is out of range 0..{len(self.io_cells) - 1}")
+        self.io_open[env, io] = bool(open)
+        self._io_changed = True
+        self._closed_io = not self.io_open.all()
+
+    def task_accounting(self, env: int) -> dict[str, int]:
+        """Tasks of env ``env`` by state; ``created == queued + in_progress + done`` always holds."""
+        in_progress = int(np.isin(self.phase[env], (LEG1, LEG2)).sum())
+        return {
+            "created": int(self.queue.created[env]),
+            "queued": int(self.queue.valid[env].sum()),
+            "in_progress": in_progress,
+            "done": int(self.queue.done[env]),
+        }
+
+    # ================================================================== internals
+    def _check_env(self, env: int) -> None:
+        if not 0 <= env < self.n_envs:
+            raise ValueError(f"env {env} is out of range 0..{self.n_envs - 1}")
+
+    def _new_tasks(self, k: int, t0: np.ndarray) -> TaskBatch:
+        batch = self.tasks.sample(k, self.rng)
+        return replace(batch, release=batch.release + t0[:, None])
+
+    def _progress_distance(self, cell: np.ndarray, target: np.ndarray) -> np.ndarray:
+        if self.config.progress == "path":
+            return self.path_dist[self.layout.target_slot[target], cell].astype(np.float32)
+        return self.observer.distances(cell, target)
+
+    def _resolve(self, pos: np.ndarray, dest: np.ndarray, moving: np.ndarray) -> np.ndarray:
+        """Moves refused because of other AGVs (rules 2-4 of the module docstring)."""
+        gpos, gdest = (pos + self._cell_offset).reshape(-1), (dest + self._cell_offset).reshape(-1)
+        mv = moving.reshape(-1)
+        movers = mv.nonzero()[0]
+        j = self.occupant[gdest]  # the AGV standing where each AGV wants to go (-1: nobody)
+        # Duplicate destinations: write each mover's id into its destination; a cell claimed
+        # twice keeps one id, so at least one claimant reads back someone else's.
+        self._claim[gdest[movers]] = movers
+        clash = self._claim[gdest[movers]] != movers
+        blocked_ahead = mv & (j >= 0)
+        if not (_any(clash) or _any(blocked_ahead)):
+            return np.zeros(pos.shape, dtype=bool)
+        mv = mv.copy()
+        ahead = np.maximum(j, 0)
+        swap = blocked_ahead & mv[ahead] & (gdest[ahead] == gpos)
+        losers = np.zeros_like(mv)
+        if _any(clash):  # rule 4: of the claimants of one cell, the highest priority moves
+            n = self.n_agvs
+            rank = ((self._agent_row - self.t[:, None]) % n).reshape(-1)
+            order = movers[np.lexsort((rank[movers], gdest[movers]))]
+            same_cell = gdest[order[1:]] == gdest[order[:-1]]
+            losers[order[1:][same_cell]] = True
+        refused = swap | losers
+        mv &= ~refused
+        while True:  # rule 2, repeated: refused AGVs stay, which can refuse the AGVs behind them
+            into_stayer = blocked_ahead & mv & ~mv[ahead]
+            if not _any(into_stayer):
+                return refused.reshape(pos.shape)
+            refused |= into_stayer
+            mv &= ~into_stayer
+
+    def _count(self, a, moved, waits, refused, hits, on_duty) -> None:
+        """Add this step to the per-AGV counters (one stacked add; rows in ``COUNTERS`` order)."""
+        inc = self._increment
+        np.multiply(self._quarter_turns[self.last_dir * N_MOVES + a], moved, out=inc[2])  # turns
+        np.multiply(moved, self.config.cell_size, out=inc[0])  # path_length
+        inc[1], inc[3], inc[4], inc[7] = (
+            waits,
+            refused,
+            hits,
+            on_duty,
+        )  # waits, conflicts, obstacle_hits, duty_steps
+        self._counter_block += inc  # rows 5, 6 (tasks_done, delivery_time) change on arrival only
+        self.last_dir = np.where(moved, a, self.last_dir)
+
+    def _time_on_task(self, e: np.ndarray, i: np.ndarray) -> np.ndarray:
+        """Estimated seconds since AGVs ``(e, i)`` took their task: steps plus turning."""
+        steps = self.counters["duty_steps"][e, i] - self._task_start[0][e, i]
+        turns = self.counters["turns"][e, i] - self._task_start[1][e, i]
+        return steps * self.step_time + turns * self.config.turn_time
+
+    def _advance(self, reached: np.ndarray, parked: np.ndarray) -> None:
+        """Phase changes of AGVs that arrived: park -> idle, leg 2 -> park, leg 1 -> leg 2."""
+        if parked.any():
+            self.phase[parked] = IDLE
+            self.target_io[parked] = -1
+            self.task["task_id"][parked] = -1
+        finished = reached & (self.phase == LEG2)
+        started = reached & (self.phase == LEG1)
+        if finished.any():
+            self.counters["tasks_done"] += finished
+            e, i = np.nonzero(finished)
+            self.counters["delivery_time"][e, i] += self._time_on_task(e, i)
+            self.queue.done += finished.sum(axis=1)
+            self.phase[finished] = PARK
+            self.target_io[finished] = -1
+            self._choose_parking(finished)
+        if started.any():
+            e, i = np.nonzero(started)
+            self.phase[e, i] = LEG2
+            self._set_leg_target(e, i)
+
+    def _choose_parking(self, pending: np.ndarray) -> None:
+        """Send each pending AGV to the nearest parking cell nobody holds, one AGV per env per round."""
+        env_col = self._env_col
+        resting = self.frozen | (self.phase == IDLE)
+        held = np.zeros((self.n_envs, self.layout.n_cells), dtype=bool)
+        held[np.broadcast_to(env_col, self.pos.shape)[resting], self.pos[resting]] = True
+        heading = (self.phase == PARK) & ~pending
+        held[np.broadcast_to(env_col, self.pos.shape)[heading], self.target[heading]] = True
+        taken = held[:, self.parking]  # [E, P]
+        pending = pending.copy()
+        while pending.any():
+            envs = np.flatnonzero(pending.any(axis=1))
+            agv = pending[envs].argmax(axis=1)
+            cost = np.where(taken[envs], _BIG, self.park_dist[:, self.pos[envs, agv]].T)
+            choice = cost.argmin(axis=1)
+            none_free = cost[np.arange(len(envs)), choice] >= _BIG
+            self.target[envs, agv] = np.where(none_free, self.pos[envs, agv], self.parking[choice])
+            taken[envs, choice] |= ~none_free
+            pending[envs, agv] = False
+
+    def _nearest_io(self, e: np.ndarray, cell: np.ndarray, want_output: np.ndarray) -> np.ndarray:
+        """Index of the nearest open I/O point of the wanted role (nearest of the role if all are closed)."""
+        role_ok = self.layout.io_is_output[None, :] == want_output[:, None]
+        cost = self.io_dist[:, cell].T + np.where(self.io_open[e], 0.0, 1e9)
+        return np.where(role_ok, cost, _BIG).argmin(axis=1)
+
+    def _set_leg_target(self, e: np.ndarray, i: np.ndarray) -> None:
+        """Target of the current leg of AGVs ``(e, i)`` from their task and phase."""
+        kind, shelf, io = self.task["kind"][e, i], self.task["shelf"][e, i], self.task["io"][e, i]
+        outbound = kind == OUTBOUND
+        io_leg = outbound == (self.phase[e, i] == LEG2)
+        usable = (io >= 0) & self.io_open[e, np.maximum(io, 0)]
+        choice = np.where(usable, io, self._nearest_io(e, self.pos[e, i], outbound))
+        self.target[e, i] = np.where(io_leg, self.io_cells[choice], self.layout.pick_cell[shelf])
+        self.target_io[e, i] = np.where(io_leg, choice, -1)
+
+    def _retarget_closed_io(self) -> None:
+        self._io_changed = False
+        e, i = np.nonzero(self.target_io >= 0)
+        if len(e):
+            closed = ~self.io_open[e, self.target_io[e, i]]
+            if closed.any():
+                self._set_leg_target(e[closed], i[closed])
+
+    def _assign(self) -> None:
+        """Give released tasks to idle AGVs (random or nearest-first), then mark finished AGVs."""
+        idle = (self.phase == IDLE) & ~self.frozen
+        if not _any(idle):
+            return
+        avail = self.queue.available(self.t)
+        count = np.minimum(idle.sum(axis=1), avail.sum(axis=1))
+        if _any(count):
+            slots = self.queue.release_order(avail)
+            if self.config.tasks.assignment == "random":
+                key = np.where(idle, self.rng.random(idle.shape), 2.0)
+                agv_order = np.argsort(key, axis=1, kind="stable")
+                e, k = np.nonzero(np.arange(self.n_agvs)[None, :] < count[:, None])
+                agv = agv_order[e, k]
+            else:
+                e, agv, k = self._nearest_agvs(idle, slots, count)
+            self._start(e, agv, self.queue.take(e, slots[e, k]))
+            idle = (self.phase == IDLE) & ~self.frozen
+        if self.config.lifelong:
+            low = np.flatnonzero(self.queue.queued() < self.n_agvs)
+            if len(low):
+                self.queue.add(low, self._new_tasks(len(low), self.t[low]))
+        else:
+            self.done |= idle & (self.queue.queued() == 0)[:, None]
+            self.frozen |= self.done
+
+    def _nearest_agvs(self, idle, slots, count):
+        """Greedy: tasks in release order, each to the nearest idle AGV (by path to its first waypoint)."""
+        idle = idle.copy()
+        es, agvs, ks = [], [], []
+        for k in range(int(count.max())):
+            e = np.flatnonzero(count > k)
+            s = slots[e, k]
+            kind, io = self.queue.kind[e, s], self.queue.io[e, s]
+            pick = self.layout.pick_cell[self.queue.shelf[e, s]]
+            cost = self.path_dist[self.layout.target_slot[pick][:, None], self.pos[e]].astype(np.float64)
+            inbound = kind == INBOUND
+            if inbound.any():  # first waypoint is an input point: cost to the nearest usable one
+                ib = np.flatnonzero(inbound)
+                to_io = self.io_dist[:, self.pos[e[ib]]].transpose(1, 2, 0)  # [k, N, n_io]
+                ok = ~self.layout.io_is_output[None, None, :] & self.io_open[e[ib]][:, None, :]
+                fixed = io[ib] >= 0
+                ok = np.where(
+                    fixed[:, None, None], np.arange(len(self.io_cells)) == io[ib][:, None, None], ok
+                )
+                cost[ib] = np.where(ok, to_io, _BIG).min(axis=2)
+            agv = np.where(idle[e], cost, np.inf).argmin(axis=1)
+            idle[e, agv] = False
+            es.append(e)
+            agvs.append(agv)
+            ks.append(np.full(len(e), k))
+        return np.concatenate(es), np.concatenate(agvs), np.concatenate(ks)
+
+    def _start(self, e: np.ndarray, i: np.ndarray, fields: dict[str, np.ndarray]) -> None:
+        for name, value in fields.items():
+            self.task[name][e, i] = value
+        self._task_start[0][e, i] = self.counters["duty_steps"][e, i]
+        self._task_start[1][e, i] = self.counters["turns"][e, i]
+        self.phase[e, i] = LEG1
+        self._set_leg_target(e, i)
+
+    def _observe(self) -> tuple[np.ndarray, np.ndarray]:
+        occupied = (self.occupant >= 0).reshape(self.n_envs, -1)
+        obs, mask = self.observer.observe(self.pos, self.target, occupied)
+        frozen = self.frozen
+        if _any(frozen):
+            mask[frozen] = (1, 0, 0, 0, 0)
+        if not self.config.action_masks:
+            mask[~frozen] = 1
+        return obs, mask

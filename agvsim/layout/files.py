@@ -1,0 +1,297 @@
+"""Layouts to and from files: TOML/JSON layout files and MovingAI ``.map`` benchmark maps.
+
+A layout file holds either ASCII ``rows`` (plus optional one-way ``h_flow``/``v_flow``), which is
+exactly what :meth:`Layout.to_dict` writes, or the fields of a procedural
+:class:`~agvsim.layout.WarehouseConfig` (at the top level or in a ``[warehouse]`` table). Every
+route ends in the one :class:`Layout` constructor, so files get the same validation as presets.
+Every error is a :class:`LayoutError` whose message starts with the file (or ``source``) and names
+the field, line or cell, because a user editing a file by hand needs to know where to look.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+from .errors import LayoutError
+from .layout import Layout
+from .warehouse import PRESETS, config_from_dict
+
+#: Suffixes :func:`load_layout` reads (``.map`` is MovingAI) and :func:`save_layout` writes.
+LOAD_SUFFIXES = (".toml", ".json", ".map")
+SAVE_SUFFIXES = (".toml", ".json")
+
+_ASCII_KEYS = ("name", "rows", "h_flow", "v_flow")
+_INT_FIELDS = ("group_rows", "group_cols", "group_depth", "group_width", "aisle_width", "border")
+_MOVINGAI_PASSABLE = frozenset(".GS")  # MovingAI 'S' is swamp: passable, unlike our shelf 'S'
+_MOVINGAI_OBSTACLE = frozenset("@OTW")
+
+
+def layout_from_dict(data: dict, source: str = "layout") -> Layout:
+    """Build a layout from plain data (a parsed TOML/JSON file); ``source`` prefixes every error.
+
+    Plain data is untyped, so types are checked here, at the file boundary, where a message can
+    still name the field; deeper code would fail with a bare ``TypeError`` instead.
+    """
+    if not isinstance(data, dict):
+        raise LayoutError(f"{source}: expected a table of layout fields, got {type(data).__name__}")
+    if not data:
+        raise LayoutError(
+            f"{source}: empty layout; give 'rows' (ASCII) or warehouse fields such as 'group_rows'"
+        )
+    try:
+        if "rows" in data:
+            unknown = sorted(set(data) - set(_ASCII_KEYS))
+            if unknown:
+                raise LayoutError(
+                    f"{source}: unknown field '{unknown[0]}' in an ASCII layout (known: {', '.join(_ASCII_KEYS)})"
+                )
+            name = data.get("name", "custom")
+            _expect(isinstance(name, str), source, "name", "a string", name)
+            for key in ("rows", "h_flow", "v_flow"):
+                value = data.get(key)
+                if value is None and key != "rows":
+                    continue  # flows are optional; null (JSON) means two-way
+                ok = isinstance(value, list) and bool(value) and all(isinstance(s, str) for s in value)
+                _expect(ok, source, key, "a non-empty list of strings", value)
+            return Layout(data["rows"], name=name, h_flow=data.get("h_flow"), v_flow=data.get("v_flow"))
+        if "warehouse" in data:
+            table = data["warehouse"]
+            _expect(isinstance(table, dict), source, "warehouse", "a table", table)
+            extra = sorted(set(data) - {"warehouse", "name"})
+            if extra:
+                raise LayoutError(f"{source}: unknown field '{extra[0]}' next to the [warehouse] table")
+            if "name" in data and "name" in table:
+                raise LayoutError(f"{source}: 'name' given both at the top level and in [warehouse]")
+            data = {**({"name": data["name"]} if "name" in data else {}), **table}
+        _check_config_types(data, source)
+        return Layout.from_config(config_from_dict(data, source))
+    except LayoutError as err:
+        if str(err).startswith(source):
+            raise
+        raise LayoutError(f"{source}: {err}") from None
+
+
+def load_layout(path: str | os.PathLike) -> Layout:
+    """Read a layout file, choosing the format by suffix: ``.toml``, ``.json`` or MovingAI ``.map``."""
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in LOAD_SUFFIXES:
+        raise LayoutError(
+            f"{path}: unsupported layout file suffix {path.suffix!r} (use {', '.join(LOAD_SUFFIXES)})"
+        )
+    if suffix == ".map":
+        return load_movingai(path)
+    text = _read_text(path)
+    if suffix == ".toml":
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as err:  # its message ends "(at line L, column C)"
+            raise LayoutError(f"{path}: invalid TOML: {err}") from None
+    else:
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as err:
+            raise LayoutError(f"{path}:{err.lineno}:{err.colno}: invalid JSON: {err.msg}") from None
+    return layout_from_dict(data, source=str(path))
+
+
+def save_layout(layout: Layout, path: str | os.PathLike) -> Path:
+    """Write ``layout.to_dict()`` as TOML or JSON (by suffix) and return the path.
+
+    The write is atomic (temp file in the same directory, fsync, ``os.replace``), so a crash or a
+    full disk leaves either the old file or the new one, never a half-written layout that a
+    later run would fail to parse.
+    """
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in SAVE_SUFFIXES:
+        raise LayoutError(f"{path}: cannot save a layout as {path.suffix!r} (use {', '.join(SAVE_SUFFIXES)})")
+    data = layout.to_dict()
+    text = _to_toml(data) if suffix == ".toml" else json.dumps(data, indent=2, ensure_ascii=False) + "\n"
+    directory = path.parent
+    fd, tmp = tempfile.mkstemp(dir=directory, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.chmod(tmp, (path.stat().st_mode & 0o7777) if path.exists() else 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    try:  # make the rename itself durable; not possible on every platform
+        dir_fd = os.open(directory, os.O_RDONLY)
+    except OSError:
+        return path
+    try:
+        os.fsync(dir_fd)
+    except OSError:
+        pass
+    finally:
+        os.close(dir_fd)
+    return path
+
+
+def load_movingai(path: str | os.PathLike, name: str | None = None) -> Layout:
+    """Read a MovingAI benchmark ``.map`` as a warehouse, so planners can run on standard maps.
+
+    Obstacles that touch a passable cell become shelves (they can be picked from), the rest
+    walls; an open output point goes on the passable cell nearest each map corner (Manhattan,
+    ties row-major; corners sharing a cell get one point). ``name`` defaults to the file stem.
+    """
+    path = Path(path)
+    lines = _read_text(path).splitlines()
+    header = [("type", "type <name>"), ("height", "height <int>"), ("width", "width <int>")]
+    values: dict[str, int] = {}
+    for i, (key, expected) in enumerate(header):
+        words = lines[i].split() if i < len(lines) else []
+        ok = (
+            len(words) == 2
+            and words[0] == key
+            and (key == "type" or (words[1].isdecimal() and int(words[1]) > 0))
+        )
+        if not ok:
+            raise LayoutError(f"{path} line {i + 1}: expected '{expected}', got {_quote(lines, i)}")
+        if key != "type":
+            values[key] = int(words[1])
+    if len(lines) < 4 or lines[3].strip() != "map":
+        raise LayoutError(f"{path} line 4: expected 'map', got {_quote(lines, 3)}")
+    height, width = values["height"], values["width"]
+    body = lines[4:]
+    while body and not body[-1].strip():
+        body.pop()  # trailing blank lines are harmless
+    if len(body) != height:
+        raise LayoutError(
+            f"{path}: header says height {height} but {len(body)} map lines follow 'map' (line 4)"
+        )
+    for r, line in enumerate(body):
+        if len(line) != width:
+            raise LayoutError(f"{path} line {r + 5}: expected {width} characters (width), got {len(line)}")
+        for c, ch in enumerate(line):
+            if ch not in _MOVINGAI_PASSABLE and ch not in _MOVINGAI_OBSTACLE:
+                raise LayoutError(
+                    f"{path} line {r + 5} column {c + 1}: unknown MovingAI character {ch!r} "
+                    "(passable: . G S; obstacles: @ O T W)"
+                )
+    chars = np.array([list(line) for line in body])
+    passable = np.isin(chars, list(_MOVINGAI_PASSABLE))
+    padded = np.pad(passable, 1)
+    touches = padded[:-2, 1:-1] | padded[2:, 1:-1] | padded[1:-1, :-2] | padded[1:-1, 2:]
+    grid = np.where(passable, ".", np.where(touches, "S", "#"))
+    free = np.flatnonzero(passable)
+    if len(free):
+        fr, fc = np.divmod(free, width)
+        for cr, cc in ((0, 0), (0, width - 1), (height - 1, 0), (height - 1, width - 1)):
+            best = free[np.argmin(np.abs(fr - cr) + np.abs(fc - cc))]  # argmin: first = row-major
+            grid.flat[best] = "O"
+    rows = ["".join(row) for row in grid]
+    try:
+        return Layout(rows, name=path.stem if name is None else name)
+    except LayoutError as err:
+        raise LayoutError(f"{path}: {err}") from None
+
+
+def resolve_layout(layout: Layout | str | os.PathLike) -> Layout:
+    """Turn what a user typed (a preset name or a file path) or a ready layout into a layout.
+
+    Preset names win over files of the same name, so ``paper`` always means the paper's warehouse.
+    """
+    if isinstance(layout, Layout):
+        return layout
+    if isinstance(layout, str) and layout in PRESETS:
+        return Layout.preset(layout)
+    if not isinstance(layout, str | os.PathLike):
+        raise TypeError(f"expected a Layout, preset name or path, got {type(layout).__name__}")
+    if isinstance(layout, str) and not Path(layout).is_file():
+        raise LayoutError(
+            f"{layout!r} is neither a preset ({', '.join(PRESETS)}) nor a layout file "
+            f"({', '.join(LOAD_SUFFIXES)})"
+        )
+    return load_layout(layout)
+
+
+# ---------------------------------------------------------------------- internals
+def _read_text(path: Path) -> str:
+    try:
+        return path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise LayoutError(f"{path}: layout file not found") from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise LayoutError(f"{path}: cannot read layout file: {err}") from None
+
+
+def _quote(lines: list[str], i: int) -> str:
+    return repr(lines[i]) if i < len(lines) else "end of file"
+
+
+def _expect(ok: bool, source: str, field: str, what: str, value: object) -> None:
+    if not ok:
+        raise LayoutError(f"{source}: field '{field}' must be {what}, got {value!r:.60}")
+
+
+def _is_int(value: object) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _check_config_types(data: dict, source: str) -> None:
+    """Check the types of procedural fields, which ``config_from_dict`` takes on trust."""
+    if "name" in data:
+        _expect(isinstance(data["name"], str), source, "name", "a string", data["name"])
+    if "one_way" in data:
+        _expect(isinstance(data["one_way"], bool), source, "one_way", "true or false", data["one_way"])
+    for key in _INT_FIELDS:
+        if key in data:
+            _expect(_is_int(data[key]), source, key, "an integer", data[key])
+    tables = {"io_points": ("row", "col"), "conveyors": ("row", "col", "rows", "cols")}
+    for key, int_keys in tables.items():
+        items = data.get(key, [])
+        _expect(isinstance(items, list), source, key, "a list of tables", items)
+        for i, item in enumerate(items):
+            _expect(isinstance(item, dict), source, f"{key}[{i}]", "a table", item)
+            for k in int_keys:
+                if k in item:
+                    _expect(_is_int(item[k]), source, f"{key}[{i}].{k}", "an integer", item[k])
+    for i, p in enumerate(data.get("io_points", [])):
+        if "open" in p:
+            _expect(isinstance(p["open"], bool), source, f"io_points[{i}].open", "true or false", p["open"])
+    for key in ("chargers", "pillars"):
+        items = data.get(key, [])
+        _expect(isinstance(items, list), source, key, "a list of [row, col] pairs", items)
+        for i, item in enumerate(items):
+            ok = isinstance(item, list) and len(item) == 2 and all(_is_int(v) for v in item)
+            _expect(ok, source, f"{key}[{i}]", "a [row, col] pair of integers", item)
+
+
+def _toml_string(text: str) -> str:
+    """A TOML basic string: escape quotes, backslashes and control characters."""
+    out = []
+    for ch in text:
+        if ch in '"\\':
+            out.append("\\" + ch)
+        elif ord(ch) < 0x20 or ord(ch) == 0x7F:
+            out.append(f"\\u{ord(ch):04X}")
+        else:
+            out.append(ch)
+    return '"' + "".join(out) + '"'
+
+
+def _to_toml(data: dict) -> str:
+    """TOML for the ``Layout.to_dict`` schema only (strings and lists of strings): no dependency."""
+    lines = []
+    for key, value in data.items():
+        if isinstance(value, str):
+            lines.append(f"{key} = {_toml_string(value)}")
+        elif isinstance(value, list) and all(isinstance(v, str) for v in value):
+            lines.append(f"{key} = [")
+            lines += [f"    {_toml_string(v)}," for v in value]
+            lines.append("]")
+        else:
+            raise TypeError(f"cannot write {key!r} of type {type(value).__name__} as TOML")
+    return "\n".join(lines) + "\n"
