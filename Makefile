@@ -16,7 +16,8 @@ $(STAMP): pyproject.toml requirements.lock
 install: $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/agvsim rollout --preset paper --n-agvs 10 --seed 0
+	$(BIN)/agvsim layout show --preset paper
+	$(BIN)/agvsim rollout --layout paper --n-agvs 10 --seed 0 --episodes 3
 
 test: $(STAMP)
 	$(BIN)/ruff check agvsim tests
