@@ -249,8 +249,10 @@ class Layout:
             if len(flow) != self.height:
                 raise LayoutError(f"{label} has {len(flow)} rows, expected {self.height}")
             for r, line in enumerate(flow):
-                if len(line) != self.width:
-                    raise LayoutError(f"{label}[{r}] has {len(line)} characters, expected {self.width}")
+                if not isinstance(line, str) or len(line) != self.width:
+                    raise LayoutError(
+                        f"{label}[{r}] must be a string of {self.width} characters, got {line!r}"
+                    )
                 for c, ch in enumerate(line):
                     if ch == ".":
                         continue
@@ -314,14 +316,15 @@ class Layout:
 def _parse_rows(rows: tuple[str, ...]) -> tuple[np.ndarray, list[IOPoint]]:
     if not rows:
         raise LayoutError("layout has no rows")
+    for r, line in enumerate(rows):
+        if not isinstance(line, str):
+            raise LayoutError(f"rows[{r}] must be a string, got {type(line).__name__}")
     width = len(rows[0])
     if width == 0:
         raise LayoutError("rows[0] is empty")
     kind = np.empty((len(rows), width), dtype=np.uint8)
     io: list[IOPoint] = []
     for r, line in enumerate(rows):
-        if not isinstance(line, str):
-            raise LayoutError(f"rows[{r}] must be a string, got {type(line).__name__}")
         if len(line) != width:
             raise LayoutError(f"rows[{r}] has {len(line)} characters, expected {width} like rows[0]")
         for c, ch in enumerate(line):

@@ -58,10 +58,32 @@ class WarehouseConfig:
         """Raise :class:`LayoutError` naming the first field that cannot make a warehouse."""
         for name in ("group_rows", "group_cols", "group_depth", "group_width", "aisle_width"):
             value = getattr(self, name)
-            if not isinstance(value, int) or value < 1:
+            if not _is_int(value) or value < 1:
                 raise LayoutError(f"warehouse field '{name}' must be an integer >= 1, got {value!r}")
-        if not isinstance(self.border, int) or self.border < 0:
+        if not _is_int(self.border) or self.border < 0:
             raise LayoutError(f"warehouse field 'border' must be an integer >= 0, got {self.border!r}")
+        if self.one_way and self.border < 1:
+            raise LayoutError(
+                "warehouse field 'border' must be >= 1 with one_way: the outer ring carries the loop"
+            )
+        for name in ("chargers", "pillars"):
+            for i, cell in enumerate(getattr(self, name)):
+                if len(cell) != 2 or not all(_is_int(v) for v in cell):
+                    raise LayoutError(
+                        f"warehouse field '{name}[{i}]' must be a (row, col) pair of integers, got {cell!r}"
+                    )
+        for i, p in enumerate(self.io_points or ()):
+            if not (_is_int(p.row) and _is_int(p.col)):
+                raise LayoutError(f"warehouse field 'io_points[{i}]' needs integer row and col, got {p!r}")
+        for i, r in enumerate(self.conveyors):
+            if not all(_is_int(v) for v in (r.row, r.col, r.rows, r.cols)):
+                raise LayoutError(
+                    f"warehouse field 'conveyors[{i}]' needs integer row, col, rows, cols, got {r!r}"
+                )
+
+
+def _is_int(value) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
 
 
 def config_from_dict(data: dict, source: str = "warehouse") -> WarehouseConfig:
