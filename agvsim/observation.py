@@ -5,9 +5,10 @@ State of one AGV at time t, as the paper describes it and DESIGN.md makes precis
 - ``info_p`` (4): current and target ``(row, col)``, each divided by the grid's extent;
 - ``info_o`` (4): 1 if the cell each move (north, south, west, east) leads to is blocked by a
   static obstacle, the grid edge, a one-way rule or an AGV, else 0 (waiting cannot collide);
-- ``info_d`` (5): Euclidean distance from the position each of the five moves leads to (a
-  blocked move leads nowhere, so its position is the current one) to the target, divided by
-  the grid diagonal;
+- ``info_d`` (5): Euclidean distance from the cell each of the five moves leads to, to the
+  target, divided by the grid diagonal; a move into a static obstacle, the edge or against a
+  one-way lane leads nowhere (the cell is the current one), a move toward another AGV is
+  measured to that AGV's cell (``info_o`` says it is blocked);
 - ``info_s`` (k): Euclidean distance to each other AGV in index order, divided by the grid
   diagonal; fleets with more than ``max_neighbours + 1`` AGVs list the ``max_neighbours``
   nearest instead, nearest first. A fleet of one pads with a single 1.0.

@@ -2,5 +2,15 @@
 
 from .config import GridConfig
 from .core import GridCore, StepResult
+from .gym_env import GridWarehouseEnv
+from .pettingzoo_env import GridParallelEnv, make_config, parallel_env
 
-__all__ = ["GridConfig", "GridCore", "StepResult"]
+__all__ = [
+    "GridConfig",
+    "GridCore",
+    "GridParallelEnv",
+    "GridWarehouseEnv",
+    "StepResult",
+    "make_config",
+    "parallel_env",
+]

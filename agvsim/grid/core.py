@@ -137,15 +137,26 @@ class GridCore:
     def n_agvs(self) -> int:
         return self.config.n_agvs
 
-    def reset(self, seed: int | None = None, envs: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    def reset(
+        self, seed: int | None = None, envs: np.ndarray | None = None, replicate: bool = False
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Start new episodes in the envs of boolean mask ``envs`` (all by default).
 
         A ``seed`` reseeds the world's generator first; the same seed and actions give the same
-        episode, bit for bit. Returns observations and masks of all envs.
+        episode, bit for bit. With ``replicate`` every env in ``envs`` starts the same episode
+        (start cells, tasks and assignment of the first one), e.g. to train on one fixed task
+        set, as the paper's experiment groups do. Returns observations and masks of all envs.
         """
         if seed is not None:
             self.rng = np.random.default_rng(seed)
-        envs = np.ones(self.n_envs, dtype=bool) if envs is None else np.asarray(envs, dtype=bool)
+        if envs is None:
+            envs = np.ones(self.n_envs, dtype=bool)
+        else:
+            envs = np.asarray(envs)
+            if envs.dtype != bool or envs.shape != (self.n_envs,):
+                raise ValueError(
+                    f"reset envs must be a boolean mask of shape ({self.n_envs},), got {envs.dtype} {envs.shape}"
+                )
         k = int(envs.sum())
         if k:
             n = self.n_agvs
@@ -168,13 +179,37 @@ class GridCore:
             self.returns[:, envs] = 0
             self.queue.clear(envs)
             self.queue.add(np.flatnonzero(envs), self._new_tasks(k, np.zeros(k, dtype=np.int64)))
-            self._assign()
+            self._assign(envs)
+            if replicate and k > 1:
+                self._replicate(np.flatnonzero(envs))
         return self._observe()
+
+    def _replicate(self, envs: np.ndarray) -> None:
+        """Copy the whole state of env ``envs[0]`` into the other envs of ``envs``."""
+        src, dst = envs[0], envs[1:]
+        per_env = [self.pos, self.target, self.target_io, self.phase, self.failed, self.done, self.frozen]
+        per_env += [self.last_dir, self.t, self.io_open, *self.task.values()]
+        per_env += [
+            getattr(self.queue, name) for name in ("valid", "kind", "shelf", "io", "release", "task_id")
+        ]
+        per_env += [self.queue.created, self.queue.done, self.occupant.reshape(self.n_envs, -1)]
+        for array in per_env:
+            array[dst] = array[src]
+        for stacked in (self._task_start, self._counter_block, self.returns):
+            stacked[:, dst] = stacked[:, src, None]
+        self.occupant.reshape(self.n_envs, -1)[dst] = np.where(
+            self.occupant.reshape(self.n_envs, -1)[dst] >= 0,
+            self.occupant.reshape(self.n_envs, -1)[dst] - src * self.n_agvs + dst[:, None] * self.n_agvs,
+            -1,
+        )
 
     def step(self, actions) -> StepResult:
         """Advance every env by one step with ``actions`` ``[E, N]`` (``Move`` values)."""
         cfg = self.config
-        a = np.asarray(actions, dtype=np.int64)
+        a = np.asarray(actions)
+        if a.dtype.kind not in "iu":
+            raise ValueError(f"actions must be integers (Move values), got dtype {a.dtype}")
+        a = a.astype(np.int64, copy=False)
         if a.shape != self.pos.shape:
             raise ValueError(f"actions must have shape {self.pos.shape} (envs, agvs), got {a.shape}")
         if a.view(np.uint64).max() >= N_MOVES:  # negatives read as huge unsigned values
@@ -301,6 +336,12 @@ class GridCore:
         self.target[env, agv] = self.pos[env, agv]
         self.target_io[env, agv] = -1
         self.task["task_id"][env, agv] = -1
+        # AGVs on their way to park where it broke down need another parking cell.
+        parking_here = (self.phase[env] == PARK) & (self.target[env] == self.pos[env, agv])
+        if parking_here.any():
+            pending = np.zeros_like(self.frozen)
+            pending[env] = parking_here
+            self._choose_parking(pending)
 
     def set_io(self, env: int, io: int, open: bool) -> None:
         """Open or close I/O point ``io``; AGVs heading to a closed point turn to the nearest open one."""
@@ -308,8 +349,9 @@ class GridCore:
         if not 0 <= io < len(self.io_cells):
             raise ValueError(f"set_io: io {io} is out of range 0..{len(self.io_cells) - 1}")
         self.io_open[env, io] = bool(open)
-        self._io_changed = True
         self._closed_io = not self.io_open.all()
+        self._retarget_closed_io()  # at once, so observe() already shows the new targets
+        self._io_changed = True  # and again before the next step (events may follow)
 
     def task_accounting(self, env: int) -> dict[str, int]:
         """Tasks of env ``env`` by state; ``created == queued + in_progress + done`` always holds."""
@@ -452,11 +494,21 @@ class GridCore:
             if closed.any():
                 self._set_leg_target(e[closed], i[closed])
 
-    def _assign(self) -> None:
-        """Give released tasks to idle AGVs (random or nearest-first), then mark finished AGVs."""
+    def _assign(self, envs: np.ndarray | None = None) -> None:
+        """Give released tasks to idle AGVs (random or nearest-first), then mark finished AGVs.
+
+        Only the envs of boolean mask ``envs`` (all by default) take part, so resetting one env
+        never hands out tasks in another.
+        """
         idle = (self.phase == IDLE) & ~self.frozen
+        if envs is not None:
+            idle &= envs[:, None]
         if not _any(idle):
             return
+        if self.config.lifelong:  # keep the stream flowing: top up queues running low
+            low = np.flatnonzero((self.queue.queued() < self.n_agvs) & idle.any(axis=1))
+            if len(low):
+                self.queue.add(low, self._new_tasks(len(low), self.t[low]))
         avail = self.queue.available(self.t)
         count = np.minimum(idle.sum(axis=1), avail.sum(axis=1))
         if _any(count):
@@ -469,12 +521,8 @@ class GridCore:
             else:
                 e, agv, k = self._nearest_agvs(idle, slots, count)
             self._start(e, agv, self.queue.take(e, slots[e, k]))
-            idle = (self.phase == IDLE) & ~self.frozen
-        if self.config.lifelong:
-            low = np.flatnonzero(self.queue.queued() < self.n_agvs)
-            if len(low):
-                self.queue.add(low, self._new_tasks(len(low), self.t[low]))
-        else:
+            idle &= self.phase == IDLE
+        if not self.config.lifelong:
             self.done |= idle & (self.queue.queued() == 0)[:, None]
             self.frozen |= self.done
 

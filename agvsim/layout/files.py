@@ -12,12 +12,13 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 import tomllib
 from pathlib import Path
 
 import numpy as np
 
+from .. import tomlio
+from ..atomic import write_text_atomic
 from .errors import LayoutError
 from .layout import Layout
 from .warehouse import PRESETS, config_from_dict
@@ -113,30 +114,8 @@ def save_layout(layout: Layout, path: str | os.PathLike) -> Path:
     if suffix not in SAVE_SUFFIXES:
         raise LayoutError(f"{path}: cannot save a layout as {path.suffix!r} (use {', '.join(SAVE_SUFFIXES)})")
     data = layout.to_dict()
-    text = _to_toml(data) if suffix == ".toml" else json.dumps(data, indent=2, ensure_ascii=False) + "\n"
-    directory = path.parent
-    fd, tmp = tempfile.mkstemp(dir=directory, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, (path.stat().st_mode & 0o7777) if path.exists() else 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    try:  # make the rename itself durable; not possible on every platform
-        dir_fd = os.open(directory, os.O_RDONLY)
-    except OSError:
-        return path
-    try:
-        os.fsync(dir_fd)
-    except OSError:
-        pass
-    finally:
-        os.close(dir_fd)
-    return path
+    text = tomlio.dumps(data) if suffix == ".toml" else json.dumps(data, indent=2, ensure_ascii=False) + "\n"
+    return write_text_atomic(path, text)
 
 
 def load_movingai(path: str | os.PathLike, name: str | None = None) -> Layout:
@@ -267,31 +246,3 @@ def _check_config_types(data: dict, source: str) -> None:
         for i, item in enumerate(items):
             ok = isinstance(item, list) and len(item) == 2 and all(_is_int(v) for v in item)
             _expect(ok, source, f"{key}[{i}]", "a [row, col] pair of integers", item)
-
-
-def _toml_string(text: str) -> str:
-    """A TOML basic string: escape quotes, backslashes and control characters."""
-    out = []
-    for ch in text:
-        if ch in '"\\':
-            out.append("\\" + ch)
-        elif ord(ch) < 0x20 or ord(ch) == 0x7F:
-            out.append(f"\\u{ord(ch):04X}")
-        else:
-            out.append(ch)
-    return '"' + "".join(out) + '"'
-
-
-def _to_toml(data: dict) -> str:
-    """TOML for the ``Layout.to_dict`` schema only (strings and lists of strings): no dependency."""
-    lines = []
-    for key, value in data.items():
-        if isinstance(value, str):
-            lines.append(f"{key} = {_toml_string(value)}")
-        elif isinstance(value, list) and all(isinstance(v, str) for v in value):
-            lines.append(f"{key} = [")
-            lines += [f"    {_toml_string(v)}," for v in value]
-            lines.append("]")
-        else:
-            raise TypeError(f"cannot write {key!r} of type {type(value).__name__} as TOML")
-    return "\n".join(lines) + "\n"
