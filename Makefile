@@ -17,7 +17,9 @@ install: $(STAMP)
 
 demo: $(STAMP)
 	$(BIN)/agvsim layout show --preset paper
-	$(BIN)/agvsim rollout --layout paper --n-agvs 10 --seed 0 --episodes 3
+	rm -rf runs/demo
+	$(BIN)/agvsim train --config training/demo.toml
+	$(BIN)/agvsim evaluate --checkpoint runs/demo/checkpoint.pt --episodes 8 --fixed
 
 test: $(STAMP)
 	$(BIN)/ruff check agvsim tests

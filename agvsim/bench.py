@@ -2,6 +2,7 @@
 
 ``grid``: agent-steps per second of the batched grid world under random masked moves,
 including action sampling and auto-resets, for the fleet/batch sizes the issues name.
+``train``: agent-steps per second of the whole training loop (rollout plus PPO update).
 """
 
 from __future__ import annotations
@@ -55,3 +56,52 @@ def machine() -> dict:
         "cpus": os.cpu_count(),
         "machine": platform.machine(),
     }
+
+
+def bench_train(
+    fleets=(5, 10),
+    iterations: int = 4,
+    n_envs: int = 8,
+    method: str = "lstm",
+    threads: int = 1,
+    epochs: int | None = None,
+) -> list[dict]:
+    """Time ``iterations`` training iterations per fleet size after one warm-up iteration."""
+    import tempfile
+    from dataclasses import replace
+
+    from .rl import PPOConfig, TrainConfig, Trainer
+
+    ppo = PPOConfig() if epochs is None else replace(PPOConfig(), epochs=epochs)
+
+    rows = []
+    for n in fleets:
+        with tempfile.TemporaryDirectory() as tmp:
+            cfg = TrainConfig(
+                name="bench",
+                method=method,
+                n_envs=n_envs,
+                runs_dir=tmp,
+                torch_threads=threads,
+                grid=GridConfig(n_agvs=n),
+            )
+            trainer = Trainer(cfg)
+            trainer.iterate()  # warm-up
+            before, start = trainer.env_steps, time.perf_counter()
+            for _ in range(iterations):
+                trainer.iterate()
+            elapsed = time.perf_counter() - start
+            agent_steps = (trainer.env_steps - before) * n
+            rows.append(
+                {
+                    "n_agvs": n,
+                    "method": method,
+                    "n_envs": n_envs,
+                    "torch_threads": threads,
+                    "epochs": ppo.epochs,
+                    "agent_steps_per_s": agent_steps / elapsed,
+                    "env_steps_per_s": (trainer.env_steps - before) / elapsed,
+                    "s_per_iteration": elapsed / iterations,
+                }
+            )
+    return rows

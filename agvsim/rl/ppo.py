@@ -1,0 +1,226 @@
+"""Masked, recurrent, multi-agent PPO: rollouts from the batched grid world, GAE, clipped update.
+
+One iteration runs one full episode (``max_steps`` steps) in each of ``n_envs`` warehouses,
+all started together, so every iteration begins at an episode boundary (which is what lets a
+resumed run continue bit for bit). Each AGV is its own agent: its own reward, value and
+advantage. Samples where an AGV had already finished or failed (it can only wait and earns
+nothing) are left out of the loss. The end of an AGV's task life (parked with nothing left)
+and the end of the episode both end its trajectory; the episode is the paper's unit of reward
+(its sum of rewards per episode), so the 50-step limit is treated as terminal.
+
+Action masks are stored with every step and applied both when sampling and in the update,
+so a masked move has probability exactly zero in both.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from ..grid import GridCore
+from .config import PPOConfig
+from .networks import ActorCritic
+from .window import ObservationWindow
+
+
+@dataclass
+class Rollout:
+    """One iteration of experience, arrays ``[T, E, N, ...]`` (time, env, AGV).
+
+    Observations, not windows, are stored: every rollout starts its episodes at ``t = 0``, so
+    the update rebuilds each window from them (see ``ActorCritic.evaluate_episodes``).
+    """
+
+    obs: np.ndarray
+    masks: np.ndarray
+    actions: np.ndarray
+    logp: np.ndarray
+    values: np.ndarray
+    rewards: np.ndarray
+    dones: np.ndarray
+    alive: np.ndarray
+    episodes: list[dict[str, float]]
+    """Metrics of the episodes finished in this rollout, in env order."""
+
+
+def sample_actions(rng: np.random.Generator, logits: torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
+    """Sample from masked logits with a numpy generator (inverse CDF); returns actions and log-probs.
+
+    Masked moves have probability exactly 0 (their logits are ``MASKED_LOGIT``), and ``u`` is
+    drawn in ``[0, 1)`` strictly below the last cumulative probability of an allowed move.
+    """
+    logp_all = torch.log_softmax(logits, dim=-1)
+    probs = logp_all.exp().numpy().astype(np.float64)
+    cdf = np.cumsum(probs, axis=-1)
+    u = rng.random(probs.shape[:-1])[..., None] * cdf[..., -1:]
+    actions = (u >= cdf).sum(axis=-1)
+    actions = np.minimum(actions, probs.shape[-1] - 1)
+    # Never land on a zero-probability move through rounding: step back to the last allowed one.
+    bad = np.take_along_axis(probs, actions[..., None], axis=-1)[..., 0] == 0
+    if bad.any():
+        allowed = probs > 0
+        last_allowed = probs.shape[-1] - 1 - np.argmax(allowed[..., ::-1], axis=-1)
+        actions = np.where(bad, last_allowed, actions)
+    logp = np.take_along_axis(logp_all.numpy(), actions[..., None], axis=-1)[..., 0]
+    return actions, logp
+
+
+@torch.no_grad()
+def collect(
+    core: GridCore,
+    net: ActorCritic,
+    window_len: int,
+    rng: np.random.Generator,
+    greedy: bool = False,
+    task_seed: int | None = None,
+) -> Rollout:
+    """Run one episode in every env of ``core`` with the current policy.
+
+    With ``task_seed`` every env plays the same episode set-up (start cells, tasks, assignment)
+    drawn from that seed, every time: training on one fixed task set.
+    """
+    steps, n_envs, n = core.config.max_steps, core.n_envs, core.n_agvs
+    if task_seed is None:
+        obs, mask = core.reset()
+    else:
+        obs, mask = core.reset(seed=task_seed, replicate=True)
+    window = ObservationWindow(n_envs, n, window_len, obs.shape[-1])
+    window.start(obs)
+    shape = (steps, n_envs, n)
+    out = {
+        "obs": np.zeros((*shape, obs.shape[-1]), dtype=np.float32),
+        "masks": np.zeros((*shape, mask.shape[-1]), dtype=np.int8),
+        "actions": np.zeros(shape, dtype=np.int64),
+        "logp": np.zeros(shape, dtype=np.float32),
+        "values": np.zeros(shape, dtype=np.float32),
+        "rewards": np.zeros(shape, dtype=np.float32),
+        "dones": np.zeros(shape, dtype=bool),
+        "alive": np.zeros(shape, dtype=bool),
+    }
+    episodes: dict[int, dict[str, float]] = {}
+    ended = np.zeros(n_envs, dtype=bool)
+    for t in range(steps):
+        w = window.current()
+        logits, value = net(torch.from_numpy(w), torch.from_numpy(mask))
+        if greedy:
+            actions = logits.argmax(dim=-1).numpy()
+            logp = np.zeros(actions.shape, dtype=np.float32)
+        else:
+            actions, logp = sample_actions(rng, logits)
+        alive = ~core.frozen & ~ended[:, None]
+        result = core.step(actions)
+        out["obs"][t], out["masks"][t], out["actions"][t] = w[:, :, -1], mask, actions
+        out["logp"][t], out["values"][t] = logp, value.numpy()
+        out["rewards"][t] = result.reward
+        out["alive"][t] = alive
+        episode_over = result.terminated | result.truncated | (t == steps - 1)
+        out["dones"][t] = result.agent_done | episode_over[:, None]
+        for k, env in enumerate(result.final_envs):
+            if not ended[env]:
+                episodes[int(env)] = {name: float(v[k]) for name, v in result.final.items()}
+        ended |= episode_over
+        mask = result.mask
+        window.push(result.obs)
+    return Rollout(**out, episodes=[episodes[e] for e in sorted(episodes)])
+
+
+def advantages(ro: Rollout, gamma: float, lam: float, scale: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """GAE(lambda) per AGV on rewards times ``scale``; every rollout ends its episodes, so
+    nothing is bootstrapped."""
+    rewards = ro.rewards * np.float32(scale)
+    adv = np.zeros_like(ro.rewards)
+    last = np.zeros(ro.rewards.shape[1:], dtype=np.float32)
+    next_value = np.zeros_like(last)
+    for t in reversed(range(ro.rewards.shape[0])):
+        go_on = 1.0 - ro.dones[t]
+        delta = rewards[t] + gamma * next_value * go_on - ro.values[t]
+        last = delta + gamma * lam * go_on * last
+        adv[t] = last
+        next_value = ro.values[t]
+    return adv, adv + ro.values
+
+
+def ppo_loss(
+    new_logp: torch.Tensor,
+    old_logp: torch.Tensor,
+    adv: torch.Tensor,
+    value: torch.Tensor,
+    returns: torch.Tensor,
+    entropy: torch.Tensor,
+    weight: torch.Tensor,
+    cfg: PPOConfig,
+) -> tuple[torch.Tensor, dict[str, float]]:
+    """Clipped surrogate + value + entropy loss, averaged over samples with ``weight`` 1.
+
+    Returns the loss and its parts (policy, value, entropy, approximate KL, clip fraction).
+    """
+    n = weight.sum().clamp(min=1.0)
+    if cfg.norm_adv:
+        mean = (adv * weight).sum() / n
+        std = (((adv - mean) ** 2 * weight).sum() / n).sqrt()
+        adv = (adv - mean) / (std + 1e-8)
+    ratio = (new_logp - old_logp).exp()
+    surrogate = torch.minimum(ratio * adv, ratio.clamp(1 - cfg.clip, 1 + cfg.clip) * adv)
+    policy_loss = -(surrogate * weight).sum() / n
+    value_loss = 0.5 * (((value - returns) ** 2) * weight).sum() / n
+    entropy_mean = (entropy * weight).sum() / n
+    loss = policy_loss + cfg.vf_coef * value_loss - cfg.ent_coef * entropy_mean
+    with torch.no_grad():
+        log_ratio = new_logp - old_logp
+        stats = {
+            "policy_loss": float(policy_loss),
+            "value_loss": float(value_loss),
+            "entropy": float(entropy_mean),
+            "approx_kl": float((((ratio - 1) - log_ratio) * weight).sum() / n),
+            "clip_frac": float((((ratio - 1).abs() > cfg.clip).float() * weight).sum() / n),
+        }
+    return loss, stats
+
+
+def update(
+    net: ActorCritic,
+    optimizer: torch.optim.Optimizer,
+    ro: Rollout,
+    cfg: PPOConfig,
+    rng: np.random.Generator,
+    window: int,
+) -> dict[str, float]:
+    """``cfg.epochs`` passes of minibatch PPO over one rollout; returns the mean loss parts.
+
+    Minibatches are groups of whole episodes (envs), so each sample's window is rebuilt from
+    its own episode and every AGV of an env stays in the same minibatch (per-AGV weights).
+    """
+    adv, returns = advantages(ro, cfg.gamma, cfg.gae_lambda, cfg.reward_scale)
+    env_major = lambda x: torch.from_numpy(np.ascontiguousarray(np.swapaxes(x, 0, 1)))  # noqa: E731
+    obs, masks, actions = env_major(ro.obs), env_major(ro.masks), env_major(ro.actions)
+    old_logp, adv_t, ret_t = env_major(ro.logp), env_major(adv), env_major(returns)
+    weight = env_major(ro.alive).float()
+    n_envs = obs.shape[0]
+    groups = min(cfg.minibatches, n_envs)
+    totals: dict[str, float] = {}
+    count = 0
+    for _ in range(cfg.epochs):
+        for idx in np.array_split(rng.permutation(n_envs), groups):
+            idx = torch.from_numpy(idx)
+            if weight[idx].sum() == 0:
+                continue
+            logits, value = net.evaluate_episodes(obs[idx], masks[idx], window)
+            logp_all = torch.log_softmax(logits, dim=-1)
+            new_logp = logp_all.gather(-1, actions[idx][..., None])[..., 0]
+            entropy = -(logp_all.exp() * logp_all).sum(-1)
+            loss, stats = ppo_loss(
+                new_logp, old_logp[idx], adv_t[idx], value, ret_t[idx], entropy, weight[idx], cfg
+            )
+            optimizer.zero_grad()
+            loss.backward()
+            try:
+                torch.nn.utils.clip_grad_norm_(net.parameters(), cfg.max_grad_norm, error_if_nonfinite=True)
+            except RuntimeError as err:
+                raise FloatingPointError(f"PPO update produced a non-finite gradient ({err})") from None
+            optimizer.step()
+            for key, value_ in stats.items():
+                totals[key] = totals.get(key, 0.0) + value_
+            count += 1
+    return {key: v / max(count, 1) for key, v in totals.items()}

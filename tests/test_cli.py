@@ -1,0 +1,124 @@
+"""Smoke tests of every command: each runs on tiny settings and prints what it promises."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from agvsim.cli import main
+
+
+def run(capsys, *argv) -> str:
+    assert main(list(argv)) == 0
+    return capsys.readouterr().out
+
+
+def test_layout_show_and_save(capsys, tmp_path):
+    out = run(capsys, "layout", "show", "--preset", "small")
+    assert out.splitlines()[0] == "O.......O"
+    data = json.loads(run(capsys, "layout", "show", "--preset", "paper", "--format", "json"))
+    assert data["summary"]["shelves"] == 180
+    run(capsys, "layout", "save", "--preset", "depot", "--out", str(tmp_path / "d.toml"))
+    out = run(capsys, "layout", "show", "--file", str(tmp_path / "d.toml"))
+    assert out.startswith("I")
+
+
+def test_errors_are_one_line_with_status_2(capsys):
+    assert main(["layout", "show", "--preset", "nope"]) == 2
+    err = capsys.readouterr().err
+    assert "neither a preset" in err and "Traceback" not in err
+    assert main(["frobnicate"]) == 2
+
+
+def test_rollout_and_bench_grid(capsys):
+    out = run(
+        capsys,
+        "rollout",
+        "--layout",
+        "small",
+        "--n-agvs",
+        "3",
+        "--episodes",
+        "2",
+        "--policy",
+        "shortest-path",
+    )
+    assert "sum of rewards" in out and "delivery time" in out
+    data = json.loads(run(capsys, "bench", "grid", "--seconds", "0.05", "--json-out"))
+    assert {(r["n_envs"], r["n_agvs"]) for r in data["results"]} == {(1, 5), (1, 10), (256, 10), (64, 50)}
+
+
+def test_train_evaluate_and_bench_train(capsys, tmp_path):
+    config = tmp_path / "c.toml"
+    config.write_text(
+        'name = "cli"\nlayout = "small"\nn_envs = 2\nepisodes = 4\n[grid]\nn_agvs = 2\nmax_steps = 10\n'
+    )
+    out = run(capsys, "train", "--config", str(config), "--runs-dir", str(tmp_path), "--quiet", "--seed", "3")
+    assert "episodes" in out
+    run_dir = tmp_path / "cli"
+    assert {p.name for p in run_dir.iterdir()} >= {
+        "config.toml",
+        "metrics.csv",
+        "progress.json",
+        "checkpoint.pt",
+        "tb",
+    }
+    assert "seed = 3" in (run_dir / "config.toml").read_text()
+    out = run(
+        capsys,
+        "train",
+        "--config",
+        str(config),
+        "--runs-dir",
+        str(tmp_path),
+        "--quiet",
+        "--resume",
+        "--seed",
+        "3",
+        "--episodes",
+        "6",
+    )
+    assert len((run_dir / "metrics.csv").read_text().splitlines()) == 7
+    out = run(capsys, "evaluate", "--checkpoint", str(run_dir / "checkpoint.pt"), "--episodes", "2")
+    assert "greedy" in out and "path_length" in out
+    out = run(capsys, "bench", "train", "--fleets", "2", "--iterations", "1", "--n-envs", "2")
+    assert "agent-steps/s" in out
+
+
+def test_train_names_a_bad_config_field(capsys, tmp_path):
+    config = tmp_path / "c.toml"
+    config.write_text("[grid]\nn_agv = 2\n")
+    assert main(["train", "--config", str(config)]) == 2
+    assert "unknown field 'n_agv'" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("executor", ["local", "ray"])
+def test_experiment_paper_on_tiny_settings(capsys, tmp_path, executor):
+    pytest.importorskip("ray") if executor == "ray" else None
+    out_dir = tmp_path / "out"
+    argv = ["experiment", "paper", "--layout", "small", "--fleets", "2", "--groups", "1", "--seeds", "1"]
+    argv += [
+        "--episodes",
+        "4",
+        "--n-envs",
+        "2",
+        "--eval-episodes",
+        "1",
+        "--workers",
+        "2",
+        "--executor",
+        executor,
+    ]
+    argv += ["--runs-dir", str(tmp_path / "runs"), "--out-dir", str(out_dir)]
+    out = run(capsys, *argv)
+    assert "PPO-LSTM" in out
+    assert {p.name for p in out_dir.iterdir()} == {
+        "fig3_rewards.png",
+        "fig4_convergence.png",
+        "results.csv",
+        "results.md",
+    }
+    rows = (out_dir / "results.csv").read_text().splitlines()
+    assert len(rows) == 3  # header + lstm + mlp
+    assert (out_dir / "fig3_rewards.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
