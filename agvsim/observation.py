@@ -103,7 +103,7 @@ class Observer:
         return self._compute(a, b)
 
     def observe(
-        self, pos: np.ndarray, target: np.ndarray, occupied: np.ndarray
+        self, pos: np.ndarray, target: np.ndarray, occupied: np.ndarray, sensed: np.ndarray | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
         """Observations ``[E, N, dim]`` float32 and action masks ``[E, N, 5]`` int8 (fresh arrays).
 
@@ -111,6 +111,8 @@ class Observer:
             pos, target: ``[E, N]`` flat cells of each AGV and of its current target.
             occupied: ``[E, n_cells]`` bool, True where an AGV stands (including the AGV itself:
                 a blocked move leads back to its own cell, which is how it shows up as blocked).
+            sensed: optional ``[E, N, 4]`` bool, more blocked directions from sensors (the physics
+                world's rangefinders and contacts); OR-ed into ``info_o`` and the masks.
         """
         n_envs, n = pos.shape
         obs = np.empty((n_envs, n, self.spec.dim), dtype=np.float32)
@@ -119,6 +121,8 @@ class Observer:
         nxt = self.next_cell[pos]  # [E, N, 5]
         offset = self._offsets(n_envs)
         blocked = occupied.reshape(-1)[nxt[..., 1:] + offset]  # [E, N, 4]
+        if sensed is not None:
+            blocked |= sensed
         obs[..., self._o] = blocked
         obs[..., self._d] = self.distances(nxt, target[..., None])
         if n == 1:

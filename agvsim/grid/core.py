@@ -221,13 +221,8 @@ class GridCore:
             a = np.where(frozen, _WAIT, a)
         on_duty = self.phase != IDLE  # failed and finished AGVs are always IDLE
         pos, target = self.pos, self.target
-        dest = self.next_flat[pos * N_MOVES + a]
         waited = a == _WAIT
-        moving = dest != pos
-        static_hit = moving != ~waited  # asked to move, but the move table kept it in place
-        refused_by_agv = self._resolve(pos, dest, moving)
-        moved = moving & ~refused_by_agv
-        new_pos = np.where(moved, dest, pos)
+        new_pos, moved, static_hit, refused_by_agv = self._move(a, waited)
 
         arrived = on_duty & (new_pos == target)
         at_park = self.phase == PARK
@@ -376,6 +371,20 @@ class GridCore:
         if self.config.progress == "path":
             return self.path_dist[self.layout.target_slot[target], cell].astype(np.float32)
         return self.observer.distances(cell, target)
+
+    def _move(self, a: np.ndarray, waited: np.ndarray):
+        """Carry out the moves: ``(new_pos, moved, static_hit, refused_by_agv)``, all ``[E, N]``.
+
+        On the grid a move follows the move table and the conflict rule. Worlds that execute
+        moves differently (physics) override this and keep everything else.
+        """
+        pos = self.pos
+        dest = self.next_flat[pos * N_MOVES + a]
+        moving = dest != pos
+        static_hit = moving != ~waited  # asked to move, but the move table kept it in place
+        refused_by_agv = self._resolve(pos, dest, moving)
+        moved = moving & ~refused_by_agv
+        return np.where(moved, dest, pos), moved, static_hit, refused_by_agv
 
     def _resolve(self, pos: np.ndarray, dest: np.ndarray, moving: np.ndarray) -> np.ndarray:
         """Moves refused because of other AGVs (rules 2-4 of the module docstring)."""
@@ -561,9 +570,13 @@ class GridCore:
         self.phase[e, i] = LEG1
         self._set_leg_target(e, i)
 
+    def _sensed_blocked(self) -> np.ndarray | None:
+        """Extra "blocked" flags per AGV and direction ``[E, N, 4]`` from sensors (none on the grid)."""
+        return None
+
     def _observe(self) -> tuple[np.ndarray, np.ndarray]:
         occupied = (self.occupant >= 0).reshape(self.n_envs, -1)
-        obs, mask = self.observer.observe(self.pos, self.target, occupied)
+        obs, mask = self.observer.observe(self.pos, self.target, occupied, self._sensed_blocked())
         frozen = self.frozen
         if _any(frozen):
             mask[frozen] = (1, 0, 0, 0, 0)
