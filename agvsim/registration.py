@@ -11,9 +11,15 @@ from __future__ import annotations
 import gymnasium
 
 GRID_ENV_ID = "agvsim/GridWarehouse-v0"
+PHYSICS_ENV_ID = "agvsim/PhysicsWarehouse-v0"
+ENTRY_POINTS = {
+    GRID_ENV_ID: "agvsim.grid.gym_env:GridWarehouseEnv",
+    PHYSICS_ENV_ID: "agvsim.physics.envs:PhysicsWarehouseEnv",
+}
 
 
 def register_envs() -> None:
     """Register the agvsim envs with Gymnasium; calling it again does nothing."""
-    if GRID_ENV_ID not in gymnasium.registry:
-        gymnasium.register(id=GRID_ENV_ID, entry_point="agvsim.grid.gym_env:GridWarehouseEnv")
+    for env_id, entry_point in ENTRY_POINTS.items():
+        if env_id not in gymnasium.registry:
+            gymnasium.register(id=env_id, entry_point=entry_point)

@@ -27,6 +27,9 @@ class GridWarehouseEnv(gym.Env):
 
     metadata = {"render_modes": list(RENDER_MODES), "render_fps": 4}
 
+    #: Builds the world behind the adapter; the physics env swaps in a physics core.
+    make_core = staticmethod(make_core)
+
     def __init__(
         self,
         layout: Layout | str | os.PathLike = "paper",
@@ -36,7 +39,7 @@ class GridWarehouseEnv(gym.Env):
         **overrides,
     ):
         self.render_mode = check_render_mode(render_mode)
-        self.core = make_core(layout, n_agvs, config, overrides)
+        self.core = self.make_core(layout, n_agvs, config, overrides)
         self.layout, self.config = self.core.layout, self.core.config
         n = self.config.n_agvs
         self.observation_space = agent_spaces(self.core.spec.dim, (n,))

@@ -104,7 +104,7 @@ class GridParallelEnv(ParallelEnv):
         **overrides,
     ):
         self.render_mode = check_render_mode(render_mode)
-        self.core = make_core(layout, n_agvs, config, overrides)
+        self.core = self.make_core(layout, n_agvs, config, overrides)
         self.layout, self.config = self.core.layout, self.core.config
         n = self.config.n_agvs
         self.possible_agents = [f"agv_{i}" for i in range(n)]
@@ -115,6 +115,9 @@ class GridParallelEnv(ParallelEnv):
         self.action_spaces = {a: spaces.Discrete(N_MOVES) for a in self.possible_agents}
         self.state_space = spaces.Box(0.0, 1.0, (n, dim), np.float32)
         self._obs: np.ndarray | None = None
+
+    #: Builds the world behind the adapter; the physics envs swap in a physics core.
+    make_core = staticmethod(make_core)
 
     # ------------------------------------------------------------------ spaces
     def observation_space(self, agent: str) -> spaces.Dict:

@@ -1,0 +1,146 @@
+"""Real-time factor of the physics warehouse, bare and under the grid-action controller.
+
+``python -m agvsim.physics.bench`` prints a table for 1, 5, 10 and 50 AGVs on the paper
+warehouse. The AGVs start on every other cell of the horizontal aisles and shuttle east and west
+in lockstep, so every macro-step moves every AGV (a 180 degree turn and one cell, about 4.6 s
+of simulated time) and no two AGVs ever meet. The controller figure is
+:meth:`PhysicsDriver.macro_step` (control law, divergence checks, contact sampling and metrics
+included); the bare figure replays the same wheel commands with plain ``mj_step``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from dataclasses import asdict, dataclass
+
+import mujoco
+import numpy as np
+
+from ..layout import Cell, Layout
+from ..moves import Move
+from .config import PhysicsConfig
+from .driver import PhysicsDriver
+
+
+@dataclass(frozen=True)
+class BenchResult:
+    """One row of the benchmark."""
+
+    n_agvs: int
+    """AGVs in the warehouse."""
+    sim_seconds: float
+    """Simulated seconds per measurement."""
+    bare_rtf: float
+    """Simulated seconds per wall second with bare ``mj_step``."""
+    controller_rtf: float
+    """Simulated seconds per wall second under the controller (macro-steps)."""
+    macro_steps_per_s: float
+    """Macro-steps (every AGV executes one move) per wall second."""
+    overhead: float
+    """Extra wall time of the controller layer over bare stepping, as a fraction."""
+
+
+def shuttle_cells(layout: Layout, n_agvs: int) -> np.ndarray:
+    """Start cells on every other cell of rows whose east neighbour is also free aisle."""
+    kind = layout.kind
+    cells = [
+        layout.cell(r, c)
+        for r in range(layout.height)
+        for c in range(1, layout.width - 1, 2)
+        if kind[r, c] == Cell.FREE and kind[r, c + 1] == Cell.FREE
+    ]
+    if n_agvs > len(cells):
+        raise ValueError(f"{layout!r} has room for {len(cells)} shuttling AGVs, asked for {n_agvs}")
+    return np.array(cells[:n_agvs], dtype=np.int64)
+
+
+def benchmark_realtime(
+    n_agvs: int,
+    seconds: float = 10.0,
+    layout: Layout | None = None,
+    cfg: PhysicsConfig | None = None,
+    repeats: int = 3,
+) -> BenchResult:
+    """Measure controller and bare real-time factors over about ``seconds`` of simulated time.
+
+    The bare figure replays the wheel commands the controller produced (recorded in an untimed
+    first pass; the simulation is deterministic) with one ``mj_step(nstep=decimation)`` call per
+    control tick, so both figures simulate the same motion and contacts. The two are timed
+    alternately ``repeats`` times and the fastest of each is kept (as ``timeit`` does), which
+    filters out other processes competing for the CPU.
+    """
+    layout = layout or Layout.preset("paper")
+    cfg = cfg or PhysicsConfig()
+    driver = PhysicsDriver(layout, n_agvs, cfg, start_cells=shuttle_cells(layout, n_agvs))
+    m, d = driver.model, driver.data
+    moves = [np.full(n_agvs, Move.EAST), np.full(n_agvs, Move.WEST)]
+
+    def run(n_macro: int | None) -> tuple[float, float, int]:
+        driver.reset()
+        sim, wall, count = 0.0, 0.0, 0
+        while (sim < seconds) if n_macro is None else (count < n_macro):
+            t = time.perf_counter()
+            report = driver.macro_step(moves[count % 2])
+            wall += time.perf_counter() - t
+            sim, count = sim + report.time_s, count + 1
+            if report.timed_out:
+                raise RuntimeError(f"benchmark macro-step {count} timed out: {report}")
+        return sim, wall, count
+
+    def replay(commands: list[np.ndarray]) -> float:
+        driver.reset()
+        t = time.perf_counter()
+        for wheels in commands:
+            d.ctrl[motors] = wheels
+            mujoco.mj_step(m, d, cfg.control_decimation)
+        return time.perf_counter() - t
+
+    recorded: list[np.ndarray] = []
+    write = driver._write_ctrl
+    driver._write_ctrl = lambda wheels: (recorded.append(wheels.copy()), write(wheels))
+    _, _, n_macro = run(None)
+    driver._write_ctrl = write
+    motors = driver.index.motor.reshape(-1)
+    commands = [w.reshape(-1) for w in recorded]
+    wall, bare_wall = np.inf, np.inf
+    for _ in range(max(1, repeats)):
+        sim, w, count = run(n_macro)
+        wall = min(wall, w)
+        bare_wall = min(bare_wall, replay(commands))
+    bare_sim = len(commands) * cfg.control_dt
+    return BenchResult(
+        n_agvs=n_agvs,
+        sim_seconds=sim,
+        bare_rtf=bare_sim / bare_wall,
+        controller_rtf=sim / wall,
+        macro_steps_per_s=count / wall,
+        overhead=(wall / sim) / (bare_wall / bare_sim) - 1.0,
+    )
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--agvs", type=int, nargs="+", default=[1, 5, 10, 50])
+    parser.add_argument("--seconds", type=float, default=20.0)
+    parser.add_argument("--repeats", type=int, default=3, help="keep the fastest of this many timings")
+    parser.add_argument("--decimation", type=int, default=None, help="physics steps per control tick")
+    parser.add_argument("--json", action="store_true", help="one JSON object per row")
+    args = parser.parse_args(argv)
+    cfg = PhysicsConfig() if args.decimation is None else PhysicsConfig(control_decimation=args.decimation)
+    if not args.json:
+        print(f"{'AGVs':>5} {'bare x RT':>10} {'ctrl x RT':>10} {'macro/s':>8} {'overhead':>9}")
+    for n in args.agvs:
+        r = benchmark_realtime(n, args.seconds, cfg=cfg, repeats=args.repeats)
+        if args.json:
+            print(json.dumps(asdict(r)))
+        else:
+            print(
+                f"{r.n_agvs:>5} {r.bare_rtf:>10.1f} {r.controller_rtf:>10.1f} {r.macro_steps_per_s:>8.1f}"
+                f" {r.overhead:>9.1%}"
+            )
+
+
+if __name__ == "__main__":
+    main()

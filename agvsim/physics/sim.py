@@ -1,0 +1,253 @@
+"""Stepping with divergence checks, AGV poses, and per-AGV contact summaries.
+
+MuJoCo does not raise when a simulation blows up: it bumps a ``data.warning`` counter, resets
+the state and carries on (DESIGN.md, "Facts checked"). :func:`step_checked` turns that into a
+:class:`PhysicsError` that names the AGV whose degrees of freedom went bad and the simulated time,
+following dm_control's ``PhysicsError`` pattern. It checks the counters once per call: they only
+ever grow, and ``warning.lastinfo`` keeps the offending dof, so ``nstep`` steps in one C call
+lose nothing but the exact step, which is recovered from how far the reset clock has run.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from ..layout import Layout
+from .frames import cell_to_xy, yaw_quat
+from .index import AGV_KIND, CONTACT_KINDS, ModelIndex
+
+_W = mujoco.mjtWarning
+#: Warnings that mean the state is garbage, and what their ``lastinfo`` indexes.
+WATCHED = (
+    (_W.mjWARN_BADQACC, "qacc", "dof"),
+    (_W.mjWARN_BADQVEL, "qvel", "dof"),
+    (_W.mjWARN_BADQPOS, "qpos", "qpos"),
+    (_W.mjWARN_BADCTRL, "ctrl", "actuator"),
+)
+
+
+class PhysicsError(RuntimeError):
+    """The simulation diverged. ``agv`` is the AGV index (or ``None``), ``time`` the sim time."""
+
+    def __init__(self, message: str, agv: int | None = None, time: float = float("nan"), what: str = ""):
+        super().__init__(message)
+        self.agv = agv
+        self.time = time
+        self.what = what
+
+
+_WATCHED_IDS = np.array([int(w) for w, _, _ in WATCHED])
+
+
+def _warning_counts(data: mujoco.MjData) -> np.ndarray:
+    return data.warning.number[_WATCHED_IDS]
+
+
+def step_checked(
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    nstep: int = 1,
+    index: ModelIndex | None = None,
+) -> None:
+    """``mj_step`` ``nstep`` times, then raise :class:`PhysicsError` if anything went bad.
+
+    Args:
+        model, data: The simulation.
+        nstep: Physics steps to take in one C call.
+        index: Model index used to name the AGV in the error (built from names if omitted).
+
+    Raises:
+        PhysicsError: a bad-qacc/qvel/qpos/ctrl warning fired or ``qacc`` is not finite. The
+            message names the AGV (``agv3``), the sim time of the divergence, and what went bad.
+    """
+    before = _warning_counts(data)
+    t0 = data.time
+    mujoco.mj_step(model, data, nstep)
+    after = _warning_counts(data)
+    if (after == before).all() and np.isfinite(data.qacc).all():
+        return
+    _raise_divergence(model, data, nstep, index, t0, before, after)
+
+
+class CheckedStepper:
+    """:func:`step_checked` for a hot loop: keeps a live view of the warning counters.
+
+    Args:
+        model, data: The simulation.
+        index: Model index for error messages.
+    """
+
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, index: ModelIndex):
+        self.model, self.data, self.index = model, data, index
+        self._counts = data.warning.number  # a live view into mjData
+        self._before = self._counts[_WATCHED_IDS].copy()
+
+    def step(self, nstep: int) -> None:
+        """Advance ``nstep`` physics steps; raise :class:`PhysicsError` on divergence."""
+        t0 = self.data.time
+        mujoco.mj_step(self.model, self.data, nstep)
+        after = self._counts[_WATCHED_IDS]
+        # A NaN anywhere in qacc makes the sum NaN; MuJoCo's own checks keep values < 1e10.
+        if (after != self._before).any() or not math.isfinite(self.data.qacc.sum()):
+            before, self._before = self._before, after
+            _raise_divergence(self.model, self.data, nstep, self.index, t0, before, after)
+
+
+def _raise_divergence(model, data, nstep, index, t0, before, after) -> None:
+    index = index if index is not None else ModelIndex.from_model(model)
+    what, element, slot = "qacc", -1, "dof"
+    for (warning, name, kind), b, a in zip(WATCHED, before.tolist(), after.tolist(), strict=True):
+        if a > b:
+            what, element, slot = name, data.warning[int(warning)].lastinfo, kind
+            break
+    else:
+        bad = np.flatnonzero(~np.isfinite(data.qacc))
+        element = int(bad[0]) if len(bad) else -1
+    agv = -1
+    if slot == "dof" and 0 <= element < model.nv:
+        agv = int(index.dof_agv[element])
+    elif slot == "qpos" and 0 <= element < model.nq:
+        joint = int(np.searchsorted(model.jnt_qposadr, element, side="right") - 1)
+        agv = int(index.dof_agv[model.jnt_dofadr[joint]])
+    elif slot == "actuator" and 0 <= element < model.nu:
+        agv = int(index.actuator_agv[element])
+    t_end = t0 + nstep * model.opt.timestep
+    reset = what != "ctrl" and (after != before).any() and data.time < t_end - 0.5 * model.opt.timestep
+    if reset:  # the auto-reset restarted the clock from 0 at the bad step; it has run data.time since
+        t_bad = t_end - data.time
+    elif what == "ctrl":  # MuJoCo zeroes a bad ctrl on the first step that sees it
+        t_bad = t0
+    else:
+        t_bad = data.time
+    who = index.agv_label(agv) if agv >= 0 else "no AGV (world)"
+    raise PhysicsError(
+        f"physics diverged at t = {t_bad:.3f} s: bad {what} (MuJoCo {slot} {element}) on {who}"
+        + ("; MuJoCo reset the state" if reset else ""),
+        agv=agv if agv >= 0 else None,
+        time=t_bad,
+        what=what,
+    )
+
+
+# ------------------------------------------------------------------------------- poses
+
+
+def set_poses(
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    layout: Layout,
+    cells,
+    headings=None,
+    index: ModelIndex | None = None,
+    cell_size: float = 1.0,
+) -> None:
+    """Place every AGV on the centre of a cell with a heading and zero all velocities.
+
+    Args:
+        model, data: The simulation (``mj_forward`` is run afterwards).
+        layout: The warehouse the model was built from.
+        cells: ``[n_agvs]`` flat cells.
+        headings: ``[n_agvs]`` yaw in radians (default 0, east).
+        index: Model index (built from names if omitted).
+        cell_size: Metres per cell (``PhysicsConfig.cell_size``).
+    """
+    index = index if index is not None else ModelIndex.from_model(model)
+    n = index.n_agvs
+    xy = cell_to_xy(layout, np.asarray(cells).reshape(n), cell_size)
+    yaw = np.zeros(n) if headings is None else np.broadcast_to(np.asarray(headings, dtype=np.float64), (n,))
+    z = model.qpos0[index.pose_qpos[:, 2]]
+    data.qpos[index.pose_qpos] = np.column_stack([xy, z, yaw_quat(yaw)])
+    data.qvel[:] = 0.0
+    data.qacc_warmstart[:] = 0.0
+    data.ctrl[:] = 0.0
+    mujoco.mj_forward(model, data)
+
+
+def planar_state(data: mujoco.MjData, index: ModelIndex):
+    """``(xy [n, 2], yaw [n], forward speed [n], yaw rate [n])`` of every AGV."""
+    x, y, yaw, speed, yaw_rate = planar_arrays(data, index)
+    return np.column_stack([x, y]), yaw, speed, yaw_rate
+
+
+def planar_arrays(data: mujoco.MjData, index: ModelIndex):
+    """:func:`planar_state` as five ``[n]`` arrays ``(x, y, yaw, speed, yaw_rate)`` (hot path).
+
+    The forward speed projects the world velocity on the chassis x axis (``cos yaw, sin yaw``
+    scaled by the cosine of the pitch, which is 1 to within 1e-6 for a level AGV).
+    """
+    if index.qpos_stride and index.qvel_stride:  # strided views, no gather
+        pose = data.qpos.reshape(index.n_agvs, index.qpos_stride).T
+        vel = data.qvel.reshape(index.n_agvs, index.qvel_stride).T
+        vel = (vel[0], vel[1], vel[5])
+    else:
+        pose = data.qpos[index.pose_qpos].T  # rows x, y, z, qw, qx, qy, qz
+        vel = data.qvel[index.planar_qvel].T  # rows vx, vy, wz
+    w, qx, qy, qz = pose[3], pose[4], pose[5], pose[6]
+    c = 1.0 - 2.0 * (qy * qy + qz * qz)  # R00: x axis, world x
+    s = 2.0 * (w * qz + qx * qy)  # R10: x axis, world y
+    return pose[0].copy(), pose[1].copy(), np.arctan2(s, c), vel[0] * c + vel[1] * s, vel[2].copy()
+
+
+# ------------------------------------------------------------------------------- contacts
+
+
+@dataclass(frozen=True)
+class ContactSummary:
+    """Contacts of each AGV in one physics state, by kind (:data:`CONTACT_KINDS` columns)."""
+
+    counts: np.ndarray
+    """``[n_agvs, len(CONTACT_KINDS)]`` int: contact points with shelves, pillars, conveyors,
+    walls and other AGVs."""
+    agv_pairs: np.ndarray
+    """``[k, 2]`` distinct AGV index pairs ``(i < j)`` in contact."""
+
+    @property
+    def flags(self) -> np.ndarray:
+        """``[n_agvs, kinds]`` bool: any contact of that kind."""
+        return self.counts > 0
+
+    @property
+    def static(self) -> np.ndarray:
+        """``[n_agvs]`` contact points with any static obstacle."""
+        return self.counts[:, :AGV_KIND].sum(axis=1)
+
+
+def contact_pairs(model: mujoco.MjModel, data: mujoco.MjData, index: ModelIndex) -> ContactSummary:
+    """Classify ``data.contact[:ncon]`` per AGV with array lookups (no loop over contacts).
+
+    Floor contacts (wheels and casters) and contacts inside one AGV are ignored.
+    """
+    del model  # the index holds everything needed; kept for a uniform signature
+    n, k = index.n_agvs, len(CONTACT_KINDS)
+    ncon = data.ncon
+    if ncon == 0 or n == 0:
+        return ContactSummary(np.zeros((n, k), dtype=np.int64), np.zeros((0, 2), dtype=np.int64))
+    geoms = data.contact.geom[:ncon]
+    agv = index.geom_agv[geoms]
+    kind = index.geom_kind[geoms]
+    keys = []
+    for side in (0, 1):  # AGV on this side, static obstacle on the other
+        hit = (agv[:, side] >= 0) & (kind[:, 1 - side] >= 0)
+        keys.append(agv[hit, side] * k + kind[hit, 1 - side])
+    both = (agv[:, 0] >= 0) & (agv[:, 1] >= 0) & (agv[:, 0] != agv[:, 1])
+    pairs = np.sort(agv[both], axis=1)
+    keys.append(pairs.reshape(-1) * k + AGV_KIND)
+    counts = np.bincount(np.concatenate(keys), minlength=n * k).reshape(n, k)
+    return ContactSummary(counts, np.unique(pairs, axis=0) if len(pairs) else pairs.reshape(0, 2))
+
+
+__all__ = [
+    "CONTACT_KINDS",
+    "CheckedStepper",
+    "ContactSummary",
+    "PhysicsError",
+    "contact_pairs",
+    "planar_arrays",
+    "planar_state",
+    "set_poses",
+    "step_checked",
+]

@@ -1,0 +1,150 @@
+"""The physics warehouse: the grid world's rules, with every move driven by MuJoCo.
+
+:class:`PhysicsCore` *is* a :class:`~agvsim.grid.GridCore` (tasks, phases, assignment, events,
+observation, masks, reward, metrics: one implementation), with two things replaced:
+
+- **moves** (:meth:`PhysicsCore._move`): the same traffic rule decides which moves may go (so the
+  fleet never plans a collision), then the grid-action controllers drive the AGVs there in
+  MuJoCo until every AGV has settled or the macro-step times out. Where each AGV *is* afterwards
+  comes from its continuous pose (the cell its centre is in), not from the plan. Contacts read
+  from MuJoCo during the macro-step refuse the move for the reward: a contact with another AGV
+  counts as a conflict and one with a shelf, pillar, conveyor or wall as an obstacle hit, so
+  either earns ``r_o``.
+- **sensing** (:meth:`PhysicsCore._sensed_blocked`): the four rangefinders, turned from the
+  chassis frame into north/south/west/east, mark a direction blocked when something is closer
+  than ``sense_range`` of a cell, which feeds ``info_o`` and the masks on top of the occupancy
+  taken from the poses.
+
+One warehouse per core (``n_envs = 1``). With ``traffic_control=False`` the rule is skipped and
+every move into a free cell is driven as commanded, so AGVs can collide for real.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..grid import GridConfig, GridCore
+from ..layout import Layout
+from ..moves import N_MOVES, Move
+from .config import PhysicsConfig
+from .driver import MacroReport, PhysicsDriver
+from .index import CONTACT_KINDS
+
+PHYSICAL_METRICS = ("distance_driven", "sim_time", "energy", "timeouts", "min_clearance") + tuple(
+    f"contacts_{kind}" for kind in CONTACT_KINDS
+)
+"""Episode metrics the physics world adds to the grid world's."""
+
+# Chassis directions (front, back, left, right) as world moves, for a chassis facing east (yaw 0);
+# each quarter turn counter-clockwise rotates them north -> west -> south -> east.
+_CCW = {Move.EAST: Move.NORTH, Move.NORTH: Move.WEST, Move.WEST: Move.SOUTH, Move.SOUTH: Move.EAST}
+_FACING_EAST = (Move.EAST, Move.WEST, Move.NORTH, Move.SOUTH)
+
+
+def _sensor_directions() -> np.ndarray:
+    """``[4 quarter turns, 4 sensors]`` world move each rangefinder looks along."""
+    table = np.zeros((4, 4), dtype=np.int64)
+    dirs = list(_FACING_EAST)
+    for quarter in range(4):
+        table[quarter] = dirs
+        dirs = [_CCW[d] for d in dirs]
+    return table
+
+
+class PhysicsCore(GridCore):
+    """One physics warehouse behind the grid world's interface (see the module docstring)."""
+
+    def __init__(
+        self,
+        layout: Layout,
+        config: GridConfig | None = None,
+        physics: PhysicsConfig | None = None,
+        traffic_control: bool = True,
+        sense_range: float = 0.6,
+    ):
+        super().__init__(layout, config, n_envs=1, autoreset=False)
+        self.physics = physics or PhysicsConfig()
+        self.traffic_control = traffic_control
+        self.sense_range = sense_range * self.physics.cell_size
+        self.driver = PhysicsDriver(
+            layout, self.n_agvs, self.physics, start_cells=self.start_cells[: self.n_agvs]
+        )
+        self.last_report: MacroReport | None = None
+        self._sensor_dirs = _sensor_directions()
+        self._kind = {kind: k for k, kind in enumerate(CONTACT_KINDS)}
+        self.physical = {name: np.zeros(self.n_agvs) for name in PHYSICAL_METRICS}
+
+    @property
+    def model(self):
+        return self.driver.model
+
+    @property
+    def data(self):
+        return self.driver.data
+
+    def reset(self, seed: int | None = None, envs=None, replicate: bool = False):
+        super().reset(seed=seed, envs=envs, replicate=replicate)
+        self.driver.reset(self.pos[0], np.zeros(self.n_agvs))
+        for value in self.physical.values():
+            value[:] = 0
+        self.physical["min_clearance"][:] = np.inf
+        self.last_report = None
+        return self._observe()
+
+    # ------------------------------------------------------------------ moves
+    def _move(self, a: np.ndarray, waited: np.ndarray):
+        pos = self.pos
+        if self.traffic_control:
+            _, planned, static_hit, refused = super()._move(a, waited)
+        else:
+            dest = self.next_flat[pos * N_MOVES + a]
+            planned = dest != pos
+            static_hit, refused = planned != ~waited, np.zeros_like(planned)
+        commanded = np.where(planned, a, Move.WAIT)[0]
+        report = self.driver.macro_step(commanded, current_cells=pos[0])
+        self.last_report = report
+        cells = np.where(report.cells >= 0, report.cells, pos[0])
+        new_pos = cells[None, :].astype(np.int64)
+        moved = new_pos != pos
+        touched = report.contact_ticks > 0  # [N, kinds]
+        agv_contact = touched[:, self._kind["agv"]]
+        static_contact = touched.any(axis=1) & ~agv_contact
+        self._tally(report)
+        return new_pos, moved, static_hit | static_contact[None], refused | agv_contact[None]
+
+    def _tally(self, report: MacroReport) -> None:
+        p = self.physical
+        p["distance_driven"] += report.distance
+        p["energy"] += report.energy
+        p["sim_time"] += report.time_s
+        p["timeouts"] += ~report.settled
+        p["min_clearance"] = np.minimum(p["min_clearance"], report.min_clearance)
+        for kind, k in self._kind.items():
+            p[f"contacts_{kind}"] += report.contact_ticks[:, k]
+
+    # ------------------------------------------------------------------ sensing
+    def _sensed_blocked(self) -> np.ndarray:
+        """``[1, N, 4]`` north/south/west/east blocked by something the rangefinders see."""
+        ranges = self.driver.rangefinders()  # [N, 4] front, back, left, right (-1: nothing)
+        _, yaw = self.driver.poses()
+        quarter = np.round(yaw / (np.pi / 2)).astype(np.int64) % 4
+        world = self._sensor_dirs[quarter]  # [N, 4] move index of each sensor
+        near = (ranges >= 0) & (ranges < self.sense_range)
+        blocked = np.zeros((self.n_agvs, N_MOVES), dtype=bool)
+        np.logical_or.at(blocked, (np.arange(self.n_agvs)[:, None], world), near)
+        return blocked[None, :, 1:]
+
+    def _observe(self):
+        # Cells come from poses; should two AGVs ever be pushed into one cell, both still count.
+        occupant = self.occupant.reshape(1, -1)
+        occupant[:] = -1
+        occupant[0, self.pos[0]] = np.arange(self.n_agvs)
+        return super()._observe()
+
+    # ------------------------------------------------------------------ metrics
+    def episode_metrics(self, envs=0) -> dict[str, np.ndarray]:
+        out = super().episode_metrics(envs)
+        for name, value in self.physical.items():
+            total = value.min() if name == "min_clearance" else value.sum()
+            out[name] = np.array([total if name != "sim_time" else value.max()])
+        return out
