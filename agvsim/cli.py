@@ -274,6 +274,46 @@ def bench_train(
     console.print(table)
 
 
+def bench_physics(
+    agvs: tuple[int, ...] = (1, 5, 10, 50), seconds: float = 10.0, repeats: int = 3, json_out: bool = False
+) -> None:
+    """Real-time factor and macro-steps per second of the physics warehouse (paper preset).
+
+    Args:
+        agvs: Fleet sizes; the AGVs shuttle east and west so every AGV is always driving.
+        seconds: Simulated seconds per measurement.
+        repeats: Keep the fastest of this many timings.
+        json_out: Print JSON instead of a table.
+    """
+    from dataclasses import asdict
+
+    from .bench import machine
+    from .physics.bench import benchmark_realtime
+
+    rows = [asdict(benchmark_realtime(n, seconds=seconds, repeats=repeats)) for n in agvs]
+    if json_out:
+        print(json.dumps({"bench": "physics", "machine": machine(), "results": rows}, indent=2))
+        return
+    table = Table(title="agvsim bench physics (paper warehouse, every AGV driving)")
+    for col in (
+        "AGVs",
+        "bare mj_step x real time",
+        "with controller x real time",
+        "macro-steps/s",
+        "controller overhead",
+    ):
+        table.add_column(col, justify="right")
+    for r in rows:
+        table.add_row(
+            str(r["n_agvs"]),
+            f"{r['bare_rtf']:.1f}",
+            f"{r['controller_rtf']:.1f}",
+            f"{r['macro_steps_per_s']:.1f}",
+            f"{100 * r['overhead']:.0f}%",
+        )
+    console.print(table)
+
+
 # ---------------------------------------------------------------------- dispatch
 COMMANDS: dict[str, dict[str, Callable] | Callable] = {
     "layout": {"show": layout_show, "save": layout_save},
@@ -281,7 +321,7 @@ COMMANDS: dict[str, dict[str, Callable] | Callable] = {
     "evaluate": evaluate,
     "experiment": {"paper": experiment_paper},
     "rollout": rollout,
-    "bench": {"grid": bench_grid, "train": bench_train},
+    "bench": {"grid": bench_grid, "train": bench_train, "physics": bench_physics},
 }
 RAW_ARGS = {train, experiment_paper}
 """Commands that parse their own flags (a config file first, then tyro over a dataclass)."""

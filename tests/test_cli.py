@@ -122,3 +122,9 @@ def test_experiment_paper_on_tiny_settings(capsys, tmp_path, executor):
     rows = (out_dir / "results.csv").read_text().splitlines()
     assert len(rows) == 3  # header + lstm + mlp
     assert (out_dir / "fig3_rewards.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_bench_physics(capsys):
+    data = json.loads(run(capsys, "bench", "physics", "--agvs", "2", "--seconds", "1", "--repeats", "1", "--json-out"))
+    row = data["results"][0]
+    assert row["n_agvs"] == 2 and row["bare_rtf"] > 0 and row["controller_rtf"] > 0

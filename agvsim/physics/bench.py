@@ -10,10 +10,8 @@ included); the bare figure replays the same wheel commands with plain ``mj_step`
 
 from __future__ import annotations
 
-import argparse
-import json
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import mujoco
 import numpy as np
@@ -118,29 +116,3 @@ def benchmark_realtime(
         macro_steps_per_s=count / wall,
         overhead=(wall / sim) / (bare_wall / bare_sim) - 1.0,
     )
-
-
-def main(argv=None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--agvs", type=int, nargs="+", default=[1, 5, 10, 50])
-    parser.add_argument("--seconds", type=float, default=20.0)
-    parser.add_argument("--repeats", type=int, default=3, help="keep the fastest of this many timings")
-    parser.add_argument("--decimation", type=int, default=None, help="physics steps per control tick")
-    parser.add_argument("--json", action="store_true", help="one JSON object per row")
-    args = parser.parse_args(argv)
-    cfg = PhysicsConfig() if args.decimation is None else PhysicsConfig(control_decimation=args.decimation)
-    if not args.json:
-        print(f"{'AGVs':>5} {'bare x RT':>10} {'ctrl x RT':>10} {'macro/s':>8} {'overhead':>9}")
-    for n in args.agvs:
-        r = benchmark_realtime(n, args.seconds, cfg=cfg, repeats=args.repeats)
-        if args.json:
-            print(json.dumps(asdict(r)))
-        else:
-            print(
-                f"{r.n_agvs:>5} {r.bare_rtf:>10.1f} {r.controller_rtf:>10.1f} {r.macro_steps_per_s:>8.1f}"
-                f" {r.overhead:>9.1%}"
-            )
-
-
-if __name__ == "__main__":
-    main()
