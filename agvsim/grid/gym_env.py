@@ -19,10 +19,17 @@ from gymnasium import logger, spaces
 from ..layout import Layout
 from ..moves import N_MOVES
 from .config import GridConfig
-from .pettingzoo_env import RENDER_MODES, agent_spaces, check_render_mode, make_core, render_ascii
+from .pettingzoo_env import (
+    RENDER_MODES,
+    FleetEvents,
+    agent_spaces,
+    check_render_mode,
+    make_core,
+    render_ascii,
+)
 
 
-class GridWarehouseEnv(gym.Env):
+class GridWarehouseEnv(FleetEvents, gym.Env):
     """The grid warehouse as one Gymnasium env controlling every AGV (see the module docstring)."""
 
     metadata = {"render_modes": list(RENDER_MODES), "render_fps": 4}
@@ -75,24 +82,3 @@ class GridWarehouseEnv(gym.Env):
             logger.warn("render() called without a render_mode; create the env with render_mode='ansi'")
             return None
         return render_ascii(self.layout, self.core.pos[0])
-
-    # ------------------------------------------------------------------ events
-    def insert_task(self, shelf: int, kind: int = 0, io: int = -1) -> None:
-        """Add a task (outbound ``kind=0`` or inbound ``1``) for shelf ``shelf``; an idle AGV takes it."""
-        self.core.insert_task(0, shelf, kind=kind, io=io)
-
-    def fail_agv(self, agv: int) -> None:
-        """Break AGV ``agv`` down: it stays put as an obstacle and its task goes back to the queue."""
-        self.core.fail_agv(0, int(agv))
-
-    def set_io(self, io: int, open: bool) -> None:
-        """Open or close I/O point ``io`` (an index into ``layout.io_cells``)."""
-        self.core.set_io(0, io, open)
-
-    def metrics(self) -> dict[str, float]:
-        """Episode metrics so far (fleet totals, mean delivery time, reward terms)."""
-        return {k: float(v[0]) for k, v in self.core.episode_metrics(0).items()}
-
-    def task_accounting(self) -> dict[str, int]:
-        """Tasks by state: ``created == queued + in_progress + done``."""
-        return self.core.task_accounting(0)

@@ -90,7 +90,37 @@ def agent_spaces(spec_dim: int, shape: tuple[int, ...] = ()) -> spaces.Dict:
     )
 
 
-class GridParallelEnv(ParallelEnv):
+class FleetEvents:
+    """Events and metrics of a single-env adapter, passed through to ``self.core`` (env 0).
+
+    Shared by the PettingZoo and Gymnasium adapters (and their physics versions); AGVs are
+    named by index here, and the PettingZoo adapter also accepts agent names.
+    """
+
+    core: GridCore
+
+    def insert_task(self, shelf: int, kind: int = 0, io: int = -1) -> None:
+        """Add a task (outbound ``kind=0`` or inbound ``1``) for shelf ``shelf``; an idle AGV takes it."""
+        self.core.insert_task(0, shelf, kind=kind, io=io)
+
+    def fail_agv(self, agv: int) -> None:
+        """Break AGV ``agv`` down: it stays put as an obstacle and its task goes back to the queue."""
+        self.core.fail_agv(0, int(agv))
+
+    def set_io(self, io: int, open: bool) -> None:
+        """Open or close I/O point ``io`` (an index into ``layout.io_cells``)."""
+        self.core.set_io(0, io, open)
+
+    def metrics(self) -> dict[str, float]:
+        """Episode metrics so far (fleet totals, mean delivery time, reward terms)."""
+        return {k: float(v[0]) for k, v in self.core.episode_metrics(0).items()}
+
+    def task_accounting(self) -> dict[str, int]:
+        """Tasks by state: ``created == queued + in_progress + done``."""
+        return self.core.task_accounting(0)
+
+
+class GridParallelEnv(FleetEvents, ParallelEnv):
     """The grid warehouse as a PettingZoo parallel env (see the module docstring)."""
 
     metadata = {"name": "agvsim_grid_v0", "render_modes": list(RENDER_MODES), "render_fps": 4}
@@ -182,30 +212,13 @@ class GridParallelEnv(ParallelEnv):
     def close(self) -> None:
         pass
 
-    # ------------------------------------------------------------------ events
-    def insert_task(self, shelf: int, kind: int = 0, io: int = -1) -> None:
-        """Add a task (outbound ``kind=0`` or inbound ``1``) for shelf ``shelf``; an idle AGV takes it."""
-        self.core.insert_task(0, shelf, kind=kind, io=io)
-
     def fail_agv(self, agent: str | int) -> None:
         """Break an AGV down (by name or index); its agent is terminated at the next step."""
         if isinstance(agent, str):
             if agent not in self._index:
                 raise KeyError(f"unknown agent {agent!r} (agents: {', '.join(self.possible_agents)})")
             agent = self._index[agent]
-        self.core.fail_agv(0, int(agent))
-
-    def set_io(self, io: int, open: bool) -> None:
-        """Open or close I/O point ``io`` (an index into ``layout.io_cells``)."""
-        self.core.set_io(0, io, open)
-
-    def metrics(self) -> dict[str, float]:
-        """Episode metrics so far (fleet totals, mean delivery time, reward terms)."""
-        return {k: float(v[0]) for k, v in self.core.episode_metrics(0).items()}
-
-    def task_accounting(self) -> dict[str, int]:
-        """Tasks by state: ``created == queued + in_progress + done``."""
-        return self.core.task_accounting(0)
+        super().fail_agv(int(agent))
 
     # ------------------------------------------------------------------ internals
     def _obs_dict(self, obs: np.ndarray, mask: np.ndarray, agents: list[str]) -> dict:

@@ -24,7 +24,7 @@ import numpy as np
 from ..atomic import write_atomic, write_text_atomic
 from ..grid import GridConfig
 from .config import PPOConfig, TrainConfig, from_dict, to_dict
-from .evaluate import evaluate_policy, summarise_runs
+from .evaluate import ROUTE_METRICS, evaluate_policy, summarise_runs
 from .executors import make_executor
 
 
@@ -142,16 +142,7 @@ def results_table(results: list[dict]) -> tuple[str, str]:
         "converged_episode",
         "converged_env_steps",
     ]
-    metrics = [
-        "reward",
-        "path_length",
-        "waits",
-        "turns",
-        "delivery_time",
-        "conflicts",
-        "tasks_done",
-        "success",
-    ]
+    metrics = [m for m in ROUTE_METRICS if m != "obstacle_hits"]
     out = io.StringIO()
     writer = csv.writer(out, lineterminator="\n")
     writer.writerow(fields + [f"greedy_{m}" for m in metrics] + ["wall_s", "agent_steps_per_s"])
