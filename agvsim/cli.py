@@ -18,6 +18,7 @@ from rich.console import Console
 from rich.table import Table
 
 from .layout import LayoutError, resolve_layout, save_layout
+from .render.egl import RenderUnavailable
 from .tasks import TaskError
 
 console = Console()
@@ -383,7 +384,7 @@ def render(
         from .render.egl import ensure_egl
 
         ensure_egl()  # before mujoco is imported
-        from .render.physics_view import render_physics_rollout
+        from .render.physics_rollout import render_physics_rollout
 
         result = render_physics_rollout(
             lay, config, policy=policy, steps=steps, seed=seed, out=out, fps=fps, width=width, height=height,
@@ -410,7 +411,7 @@ def bench_render(
 
     ensure_egl()
     from .bench import machine
-    from .render.physics_view import bench_render as run
+    from .render.physics_rollout import bench_render as run
 
     result = run(width=width, height=height, seconds=seconds, n_agvs=n_agvs)
     if json_out:
@@ -465,7 +466,15 @@ def main(argv: list[str] | None = None) -> int:
             entry(rest)
         else:
             tyro.cli(entry, args=rest, prog=prog)
-    except (LayoutError, TaskError, ValueError, FileNotFoundError) as err:  # CheckpointError is a ValueError
+    # CheckpointError is a ValueError; RenderUnavailable names the system packages to install.
+    except (
+        LayoutError,
+        TaskError,
+        ValueError,
+        FileNotFoundError,
+        RenderUnavailable,
+        FloatingPointError,
+    ) as err:
         print(f"agvsim: error: {err}", file=sys.stderr)
         return 2
     return 0

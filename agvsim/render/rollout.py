@@ -69,7 +69,7 @@ def render_grid_rollout(
         ``(h, w)`` (of the MP4; of the GIF when only a GIF is written), ``steps`` and
         ``metrics`` (the episode's route metrics so far).
     """
-    act, layout, config = _actor(layout, config, policy, seed, checkpoint)
+    act, layout, config = policy_actor(layout, config, policy, seed, checkpoint)
     if steps is None:
         steps = config.max_steps
     if steps < 0:
@@ -94,7 +94,7 @@ def render_grid_rollout(
         if gif_path is not None:
             keep = [*pal.STATE_COLORS_8, pal.rgb8(pal.CONFLICT), pal.rgb8(pal.TEXT)]
             gif_out = stack.enter_context(VideoWriter(gif_path, fps, stride=gif_stride, palette=keep))
-        bar = stack.enter_context(_progress(progress, steps + 1, out.name))
+        bar = stack.enter_context(render_progress(progress, steps + 1, out.name))
 
         def emit(highlight=None) -> None:
             if trails is not None:
@@ -180,7 +180,7 @@ class _Greedy:
         return logits.argmax(dim=-1).numpy()
 
 
-def _actor(layout, config, policy: str, seed: int, checkpoint):
+def policy_actor(layout, config, policy: str, seed: int, checkpoint):
     """The acting policy and the layout/config the rollout runs on."""
     if checkpoint is None:
         layout = resolve_layout("paper" if layout is None else layout)
@@ -203,11 +203,12 @@ def _actor(layout, config, policy: str, seed: int, checkpoint):
 
 
 @contextlib.contextmanager
-def _progress(show: bool, total: int, label: str):
-    """Yields ``advance()``; a rich progress bar when ``show`` (completed at exit, even when
-    the episode ended before ``total`` frames)."""
+def render_progress(show: bool, total: int, label: str, unit: str = "frames"):
+    """Yields ``advance(frames=None)``: a rich progress bar over ``total`` ``unit`` when ``show``
+    (completed at exit, even when the episode ended early). When the bar counts env steps rather
+    than frames, pass the frames written so far to show them too."""
     if not show:
-        yield lambda: None
+        yield lambda frames=None: None
         return
     from rich.progress import (
         BarColumn,
@@ -218,15 +219,20 @@ def _progress(show: bool, total: int, label: str):
         TimeRemainingColumn,
     )
 
+    extra = "  {task.fields[frames]} frames" if unit != "frames" else ""
     columns = (
         TextColumn("[bold]render[/] {task.description}"),
         BarColumn(),
         MofNCompleteColumn(),
-        TextColumn("frames"),
+        TextColumn(unit + extra),
         TimeElapsedColumn(),
         TimeRemainingColumn(),
     )
     with Progress(*columns) as bar:
-        task = bar.add_task(label, total=total)
-        yield lambda: bar.advance(task)
+        task = bar.add_task(label, total=total, frames=0)
+
+        def advance(frames=None):
+            bar.update(task, advance=1, **({} if frames is None else {"frames": frames}))
+
+        yield advance
         bar.update(task, total=bar.tasks[0].completed)
