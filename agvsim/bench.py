@@ -73,7 +73,6 @@ def bench_train(
     from .rl import PPOConfig, TrainConfig, Trainer
 
     ppo = PPOConfig() if epochs is None else replace(PPOConfig(), epochs=epochs)
-
     rows = []
     for n in fleets:
         with tempfile.TemporaryDirectory() as tmp:
@@ -84,6 +83,7 @@ def bench_train(
                 runs_dir=tmp,
                 torch_threads=threads,
                 grid=GridConfig(n_agvs=n),
+                ppo=ppo,
             )
             trainer = Trainer(cfg)
             trainer.iterate()  # warm-up
