@@ -125,6 +125,76 @@ def test_experiment_paper_on_tiny_settings(capsys, tmp_path, executor):
 
 
 def test_bench_physics(capsys):
-    data = json.loads(run(capsys, "bench", "physics", "--agvs", "2", "--seconds", "1", "--repeats", "1", "--json-out"))
+    data = json.loads(
+        run(capsys, "bench", "physics", "--agvs", "2", "--seconds", "1", "--repeats", "1", "--json-out")
+    )
     row = data["results"][0]
     assert row["n_agvs"] == 2 and row["bare_rtf"] > 0 and row["controller_rtf"] > 0
+
+
+def test_render_grid_and_physics_and_bench_render(capsys, tmp_path):
+    from agvsim.render import read_video
+
+    out = tmp_path / "grid.mp4"
+    run(
+        capsys,
+        "render",
+        "--world",
+        "grid",
+        "--layout",
+        "small",
+        "--n-agvs",
+        "2",
+        "--steps",
+        "3",
+        "--out",
+        str(out),
+        "--quiet",
+        "--width",
+        "160",
+        "--height",
+        "160",
+    )
+    frames, size, _ = read_video(out)
+    assert frames == 4 and size == (160, 160)
+    out = tmp_path / "physics.mp4"
+    run(
+        capsys,
+        "render",
+        "--layout",
+        "small",
+        "--n-agvs",
+        "2",
+        "--steps",
+        "2",
+        "--fps",
+        "5",
+        "--out",
+        str(out),
+        "--quiet",
+        "--width",
+        "320",
+        "--height",
+        "240",
+    )
+    frames, size, _ = read_video(out)
+    assert frames > 2 and size == (240, 320)
+    assert main(["render", "--width", "100"]) == 2  # not a multiple of 16
+    assert "multiples of 16" in capsys.readouterr().err
+    data = json.loads(
+        run(
+            capsys,
+            "bench",
+            "render",
+            "--seconds",
+            "0.3",
+            "--width",
+            "320",
+            "--height",
+            "240",
+            "--n-agvs",
+            "2",
+            "--json-out",
+        )
+    )
+    assert data["results"]["physics_top"]["fps"] > 0 and data["results"]["grid"]["fps"] > 0
