@@ -300,3 +300,15 @@ def test_convergence_is_recorded_where_the_rolling_mean_holds(tmp_path):
     # Rolling means of 3 from episode 2 on: 6.7, 13.3, 13.3 -> at or above 10 twice running at episode 4.
     assert trainer.convergence.episode == 4
     assert trainer.convergence.env_steps == 50
+
+
+def test_every_training_config_loads():
+    from pathlib import Path
+
+    from agvsim.rl import load_config
+
+    configs = sorted(Path(__file__).parents[1].joinpath("training").glob("*.toml"))
+    assert len(configs) >= 5
+    for path in configs:
+        cfg = load_config(path)
+        assert cfg.name == path.stem
