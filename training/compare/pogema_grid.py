@@ -3,35 +3,22 @@
 Not a project dependency. Run it in a separate virtualenv:
     python3 -m venv /tmp/pogema && /tmp/pogema/bin/pip install pogema==1.4.0
     /tmp/pogema/bin/python training/compare/pogema_grid.py
+Run it from the repository root after `make install` (it reads the map from `agvsim layout show`).
 It steps one POGEMA env with 5 and 10 agents and random moves for 3 s each on the 21x19 paper
 map (shelves as obstacles) and prints agent-steps per second.
 """
 
+import subprocess
 import time
 
 import numpy as np
 from pogema import GridConfig, pogema_v0
 
-# a map like ours: the paper warehouse (21x19, shelves as obstacles)
-rows = """O...................O
-.SSS.SSS.SSS.SSS.SSS.
-.SSS.SSS.SSS.SSS.SSS.
-.....................
-.SSS.SSS.SSS.SSS.SSS.
-.SSS.SSS.SSS.SSS.SSS.
-.....................
-.SSS.SSS.SSS.SSS.SSS.
-.SSS.SSS.SSS.SSS.SSS.
-.....................
-.SSS.SSS.SSS.SSS.SSS.
-.SSS.SSS.SSS.SSS.SSS.
-.....................
-.SSS.SSS.SSS.SSS.SSS.
-.SSS.SSS.SSS.SSS.SSS.
-.....................
-.SSS.SSS.SSS.SSS.SSS.
-.SSS.SSS.SSS.SSS.SSS.
-O...................O""".replace("S", "#").replace("O", ".")
+# The paper warehouse (21x19) as agvsim draws it, shelves as obstacles and I/O points as free cells.
+layout = subprocess.run(
+    [".venv/bin/agvsim", "layout", "show", "--preset", "paper"], capture_output=True, text=True, check=True
+).stdout
+rows = layout.strip().replace("S", "#").replace("O", ".")
 for n in (5, 10):
     env = pogema_v0(GridConfig(map=rows, num_agents=n, max_episode_steps=50, seed=0))
     obs, info = env.reset(seed=0)
