@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Literal
 
 import tyro
 from rich.table import Table
 
-from .output import console
+from .output import console, print_bench
 
 TRAIN_HELP = """usage: agvsim train [--config FILE.toml] [--resume] [--quiet] [TrainConfig flags]
 
@@ -110,22 +109,13 @@ def bench_train(
         json_out: Print JSON instead of a table.
     """
     from ..bench import bench_train as run
-    from ..bench import machine
 
     rows = run(fleets, iterations, n_envs, method, threads, epochs)
-    if json_out:
-        print(json.dumps({"bench": "train", "machine": machine(), "results": rows}, indent=2))
-        return
-    table = Table(
-        title=f"agvsim bench train ({method}, {n_envs} envs, {rows[0]['epochs']} epochs, {threads} thread(s))"
-    )
-    for col in ("n_agvs", "agent-steps/s", "env-steps/s", "s/iteration"):
-        table.add_column(col, justify="right")
-    for r in rows:
-        table.add_row(
-            str(r["n_agvs"]),
-            f"{r['agent_steps_per_s']:,.0f}",
-            f"{r['env_steps_per_s']:,.0f}",
-            f"{r['s_per_iteration']:.2f}",
-        )
-    console.print(table)
+    columns = {
+        "n_agvs": lambda r: str(r["n_agvs"]),
+        "agent-steps/s": lambda r: f"{r['agent_steps_per_s']:,.0f}",
+        "env-steps/s": lambda r: f"{r['env_steps_per_s']:,.0f}",
+        "s/iteration": lambda r: f"{r['s_per_iteration']:.2f}",
+    }
+    title = f"agvsim bench train ({method}, {n_envs} envs, {rows[0]['epochs']} epochs, {threads} thread(s))"
+    print_bench("train", title, rows, columns, json_out)

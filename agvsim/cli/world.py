@@ -9,7 +9,7 @@ from typing import Literal
 from rich.table import Table
 
 from ..layout import resolve_layout, save_layout
-from .output import console
+from .output import console, print_bench
 
 
 def layout_show(
@@ -56,26 +56,16 @@ def bench_grid(layout: str = "paper", seconds: float = 2.0, json_out: bool = Fal
         seed: Seed of the world and the moves.
     """
     from ..bench import bench_grid as run
-    from ..bench import machine
 
     rows = run(resolve_layout(layout), seconds=seconds, seed=seed)
-    if json_out:
-        print(
-            json.dumps({"bench": "grid", "layout": layout, "machine": machine(), "results": rows}, indent=2)
-        )
-        return
-    table = Table(title=f"agvsim bench grid ({layout}, random masked moves)")
-    for col in ("n_envs", "n_agvs", "agent-steps/s", "env-steps/s", "µs/step"):
-        table.add_column(col, justify="right")
-    for r in rows:
-        table.add_row(
-            str(r["n_envs"]),
-            str(r["n_agvs"]),
-            f"{r['agent_steps_per_s']:,.0f}",
-            f"{r['env_steps_per_s']:,.0f}",
-            f"{r['us_per_step']:.1f}",
-        )
-    console.print(table)
+    columns = {
+        "n_envs": lambda r: str(r["n_envs"]),
+        "n_agvs": lambda r: str(r["n_agvs"]),
+        "agent-steps/s": lambda r: f"{r['agent_steps_per_s']:,.0f}",
+        "env-steps/s": lambda r: f"{r['env_steps_per_s']:,.0f}",
+        "µs/step": lambda r: f"{r['us_per_step']:.1f}",
+    }
+    print_bench("grid", f"agvsim bench grid ({layout}, random masked moves)", rows, columns, json_out)
 
 
 def rollout(
@@ -156,28 +146,15 @@ def bench_physics(
     """
     from dataclasses import asdict
 
-    from ..bench import machine
     from ..physics.bench import benchmark_realtime
 
     rows = [asdict(benchmark_realtime(n, seconds=seconds, repeats=repeats)) for n in agvs]
-    if json_out:
-        print(json.dumps({"bench": "physics", "machine": machine(), "results": rows}, indent=2))
-        return
-    table = Table(title="agvsim bench physics (paper warehouse, every AGV driving)")
-    for col in (
-        "AGVs",
-        "bare mj_step x real time",
-        "with controller x real time",
-        "macro-steps/s",
-        "controller overhead",
-    ):
-        table.add_column(col, justify="right")
-    for r in rows:
-        table.add_row(
-            str(r["n_agvs"]),
-            f"{r['bare_rtf']:.1f}",
-            f"{r['controller_rtf']:.1f}",
-            f"{r['macro_steps_per_s']:.1f}",
-            f"{100 * r['overhead']:.0f}%",
-        )
-    console.print(table)
+    columns = {
+        "AGVs": lambda r: str(r["n_agvs"]),
+        "bare mj_step x real time": lambda r: f"{r['bare_rtf']:.1f}",
+        "with controller x real time": lambda r: f"{r['controller_rtf']:.1f}",
+        "macro-steps/s": lambda r: f"{r['macro_steps_per_s']:.1f}",
+        "controller overhead": lambda r: f"{100 * r['overhead']:.0f}%",
+    }
+    title = "agvsim bench physics (paper warehouse, every AGV driving)"
+    print_bench("physics", title, rows, columns, json_out)

@@ -376,13 +376,16 @@ class GridCore(TaskLifecycle):
         On the grid a move follows the move table and the conflict rule. Worlds that execute
         moves differently (physics) override this and keep everything else.
         """
-        pos = self.pos
-        dest = self.next_flat[pos * N_MOVES + a]
-        moving = dest != pos
-        static_hit = moving != ~waited  # asked to move, but the move table kept it in place
-        refused_by_agv = self._resolve(pos, dest, moving)
+        dest, moving, static_hit = self._plan(a, waited)
+        refused_by_agv = self._resolve(self.pos, dest, moving)
         moved = moving & ~refused_by_agv
-        return np.where(moved, dest, pos), moved, static_hit, refused_by_agv
+        return np.where(moved, dest, self.pos), moved, static_hit, refused_by_agv
+
+    def _plan(self, a: np.ndarray, waited: np.ndarray):
+        """Where the move table sends each AGV: ``(dest, moving, static_hit)``, before other AGVs count."""
+        dest = self.next_flat[self.pos * N_MOVES + a]
+        moving = dest != self.pos
+        return dest, moving, moving != ~waited  # asked to move, but the table kept it in place
 
     def _resolve(self, pos: np.ndarray, dest: np.ndarray, moving: np.ndarray) -> np.ndarray:
         """Moves refused because of other AGVs (rules 2-4 of the module docstring)."""

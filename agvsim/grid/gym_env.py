@@ -23,7 +23,6 @@ from .pettingzoo_env import (
     RENDER_MODES,
     FleetEvents,
     agent_spaces,
-    check_render_mode,
     make_core,
     render_ascii,
 )
@@ -45,10 +44,7 @@ class GridWarehouseEnv(FleetEvents, gym.Env):
         render_mode: str | None = None,
         **overrides,
     ):
-        self.render_mode = check_render_mode(render_mode)
-        self.core = self.make_core(layout, n_agvs, config, overrides)
-        self.layout, self.config = self.core.layout, self.core.config
-        n = self.config.n_agvs
+        n = self._build(layout, n_agvs, config, render_mode, overrides)
         self.observation_space = agent_spaces(self.core.spec.dim, (n,))
         self.action_space = spaces.MultiDiscrete(np.full(n, N_MOVES, dtype=np.int64))
 

@@ -99,6 +99,13 @@ class FleetEvents:
 
     core: GridCore
 
+    def _build(self, layout, n_agvs, config, render_mode, overrides) -> int:
+        """The shared start of both adapters' constructors; returns the fleet size."""
+        self.render_mode = check_render_mode(render_mode)
+        self.core = self.make_core(layout, n_agvs, config, overrides)
+        self.layout, self.config = self.core.layout, self.core.config
+        return self.config.n_agvs
+
     def insert_task(self, shelf: int, kind: int = 0, io: int = -1) -> None:
         """Add a task (outbound ``kind=0`` or inbound ``1``) for shelf ``shelf``; an idle AGV takes it."""
         self.core.insert_task(0, shelf, kind=kind, io=io)
@@ -133,10 +140,7 @@ class GridParallelEnv(FleetEvents, ParallelEnv):
         render_mode: str | None = None,
         **overrides,
     ):
-        self.render_mode = check_render_mode(render_mode)
-        self.core = self.make_core(layout, n_agvs, config, overrides)
-        self.layout, self.config = self.core.layout, self.core.config
-        n = self.config.n_agvs
+        n = self._build(layout, n_agvs, config, render_mode, overrides)
         self.possible_agents = [f"agv_{i}" for i in range(n)]
         self.agents: list[str] = []
         self._index = {name: i for i, name in enumerate(self.possible_agents)}

@@ -97,9 +97,8 @@ class PhysicsCore(GridCore):
         if self.traffic_control:
             _, planned, static_hit, refused = super()._move(a, waited)
         else:
-            dest = self.next_flat[pos * N_MOVES + a]
-            planned = dest != pos
-            static_hit, refused = planned != ~waited, np.zeros_like(planned)
+            _, planned, static_hit = self._plan(a, waited)
+            refused = np.zeros_like(planned)
         commanded = np.where(planned, a, Move.WAIT)[0]
         report = self.driver.macro_step(commanded, current_cells=pos[0])
         self.last_report = report
