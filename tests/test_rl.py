@@ -365,11 +365,15 @@ def test_paper_configs_pin_the_papers_reading_and_default_configs_use_the_defaul
         assert (cfg.shared, cfg.ppo) == (defaults.shared, defaults.ppo), path
 
 
-def test_experiment_paper_runs_the_papers_reading_on_world_seeds_from_zero():
-    """The project's defaults changed (shared network, lr 1e-3, bootstrap); the paper's experiment must not."""
+def test_experiment_paper_runs_defaults_or_the_papers_reading_on_world_seeds_from_zero():
+    """By default the experiment trains with what works (the project's defaults); ``settings = "paper"``
+    is the literal Table 1 whatever ``shared`` and ``ppo`` say. Groups are world seeds 0, 1, ..."""
     from agvsim.rl.experiment import ExperimentConfig, plan
 
+    defaults = TrainConfig()
     runs = plan(ExperimentConfig(groups=2, seeds=1, fleets=(5,)))
-    assert runs and all(not r.shared for r in runs)
-    assert all((r.ppo.lr, r.ppo.ent_coef, r.ppo.truncation) == (1e-4, 0.01, "terminal") for r in runs)
+    assert runs and all((r.shared, r.ppo) == (defaults.shared, defaults.ppo) for r in runs)
     assert sorted({r.world_seed for r in runs}) == [0, 1]
+    paper = plan(ExperimentConfig(groups=2, seeds=1, fleets=(5,), settings="paper", shared=True))
+    assert paper and all(not r.shared for r in paper)
+    assert all((r.ppo.lr, r.ppo.ent_coef, r.ppo.truncation) == (1e-4, 0.01, "terminal") for r in paper)

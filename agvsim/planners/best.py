@@ -51,15 +51,19 @@ def search_best(
     time_limit: float = 30.0,
     actors: Sequence[str] | None = None,
     batch: int = 4,
+    rounds: int | None = None,
 ) -> BestScore:
     """Run each actor on the task set of ``world_seed`` for its share of ``time_limit``; see the module docstring.
 
     Every actor plays at least one batch of ``batch`` episodes (actor seeds 0, 1, ... of the
-    runner), however short the time limit.
+    runner), however short the time limit. With ``rounds``, every actor plays exactly that many
+    batches and the time limit is ignored: the same score on every machine.
     """
     from ..actors import make_actor
     from ..episode import make_world, run_episodes
 
+    if rounds is not None and rounds < 1:
+        raise ValueError(f"rounds must be >= 1, got {rounds}")
     if not time_limit > 0:
         raise ValueError(f"time_limit must be > 0 seconds, got {time_limit}")
     if actors is None:
@@ -74,7 +78,7 @@ def search_best(
         actor = make_actor(name, layout, grid_config)
         start, seed = time.perf_counter(), 0
         by_actor[name], episodes[name] = -math.inf, 0
-        while seed == 0 or time.perf_counter() - start < share:
+        while seed == 0 or (seed < rounds if rounds is not None else time.perf_counter() - start < share):
             metrics = run_episodes(world, actor, batch, seed=seed, task_seed=world_seed).metrics
             for k, m in enumerate(metrics):
                 if m["reward"] > by_actor[name]:
