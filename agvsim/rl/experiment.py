@@ -176,9 +176,12 @@ def best_job(job: dict) -> dict:
     }
 
 
-def run_experiment(cfg: ExperimentConfig, runs: list[TrainConfig] | None = None) -> list[dict]:
-    """Find each task set's best known score, run every planned run through the configured
-    executor, judge each run against its B, then write the report."""
+def run_experiment(
+    cfg: ExperimentConfig, runs: list[TrainConfig] | None = None, report: bool = True
+) -> list[dict]:
+    """Find each task set's best known score, run every planned run (or ``runs``) through the
+    configured executor, judge each run against its B, then write the report (unless ``report``
+    is false: callers such as the ablation write their own)."""
     cfg.validate()  # before any executor starts or any run folder exists
     runs = plan(cfg) if runs is None else runs
     executor = make_executor(cfg.executor, cfg.workers, cfg.ray_address)
@@ -197,7 +200,8 @@ def run_experiment(cfg: ExperimentConfig, runs: list[TrainConfig] | None = None)
     scores = {(b["n_agvs"], b["group"]): b for b in best}
     for r in results:
         judge(cfg, r, scores[_key(r)[0], _key(r)[2]])
-    write_report(cfg, results)
+    if report:
+        write_report(cfg, results)
     return results
 
 
