@@ -6,6 +6,7 @@ good) and returns a :class:`PlanResult` of paths (a cell per time step) that
 """
 
 from .actors import PLANNER_ACTORS, CBSActor, PIBTActor, PlanStats, PrioritisedActor, register_planners
+from .adg import ADG, ADG_ACTORS, ADGActor, Makespan, MakespanHook, build_adg, is_acyclic
 from .cbs import cbs
 from .graph import PlanGraph, plan_graph
 from .instance import check_instance, random_instance, task_instance
@@ -20,6 +21,13 @@ from .spacetime import Reservations, SearchTimeout, plan_path
 from .validate import Conflict, Validation, assert_valid, validate_plan
 
 __all__ = [
+    "ADG",
+    "ADG_ACTORS",
+    "ADGActor",
+    "Makespan",
+    "MakespanHook",
+    "build_adg",
+    "is_acyclic",
     "ORDERS",
     "PIBT",
     "PLANNER_ACTORS",

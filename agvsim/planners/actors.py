@@ -280,14 +280,8 @@ class PrioritisedActor(PlannerActor):
 
     def _next_cells(self, e, view, graph, cells, goals):
         state: _PlanState = self._envs[e]
-        phase, io_wait = view.phase[e], view.io_wait[e]
-        # AGVs that stay where their plan ends: idle, waiting for a point, or cut off. The others
-        # get their next leg on arrival, which replans before they move again.
-        state.hold = [
-            g == c or p == IDLE or w for g, c, p, w in zip(goals, cells, phase, io_wait, strict=True)
-        ]
-        key = (tuple(goals), phase.tobytes(), io_wait.tobytes(), view.io_open[e].tobytes())
-        key += (tuple(view.pos[e][view.frozen[e]].tolist()),)
+        state.hold = holds(view, e, cells, goals)
+        key = plan_key(view, e, goals)
         if state.paths is not None:
             off = sum(_at(p, state.t) != c for p, c in zip(state.paths, cells, strict=True))
             self.stats.off_plan += off
@@ -360,18 +354,45 @@ class CBSActor(PrioritisedActor):
         self.cbs_time_limit = cbs_time_limit
 
     def _plan(self, state, graph, cells, goals):
-        blocked = {c for c in cells if graph.succ[c] == (c,)}
-        try:  # CBS searches the layout's own graph: the blocked AGVs take part, staying put
-            seqs = [[g] for g in queue_goals(graph, cells, goals)]
-            result = cbs(graph.layout, cells, seqs, time_limit=self.cbs_time_limit)
-        except PlanError:  # e.g. two AGVs heading for the same output point
-            result = None
-        if result is not None and result.solved:
-            paths = list(result.paths)
-            if all(len(p) == 1 for p, c in zip(paths, cells, strict=True) if c in blocked):
-                return paths, False  # complete: replanned on events only, never when due
+        paths = cbs_paths(graph, cells, goals, self.cbs_time_limit)
+        if paths is not None:
+            return paths, False  # complete: replanned on events only, never when due
         self.stats.fallback_plans += 1
         return super()._plan(state, graph, cells, goals)
+
+
+def holds(view, e: int, cells: list[int], goals: list[int]) -> list[bool]:
+    """The AGVs of env ``e`` that stay where their plan ends: idle, waiting for a point, or cut off.
+    The others get their next leg on arrival, which replans before they move again."""
+    phase, io_wait = view.phase[e], view.io_wait[e]
+    return [g == c or p == IDLE or w for g, c, p, w in zip(goals, cells, phase, io_wait, strict=True)]
+
+
+def plan_key(view, e: int, goals: list[int]) -> tuple:
+    """What a plan of env ``e`` answers: goals, phases, I/O waits, open points and frozen cells; a plan
+    whose key differs from the view's is out of date."""
+    key = (tuple(goals), view.phase[e].tobytes(), view.io_wait[e].tobytes(), view.io_open[e].tobytes())
+    return key + (tuple(view.pos[e][view.frozen[e]].tolist()),)
+
+
+def cbs_paths(graph: PlanGraph, cells: list[int], goals: list[int], time_limit: float) -> list | None:
+    """A complete CBS plan from ``cells`` to ``goals`` (queued with :func:`queue_goals`), or None
+    when CBS has no answer in ``time_limit`` or the instance is refused (queue cells clash).
+
+    CBS searches the layout's own graph: the AGVs blocked in ``graph`` take part, staying put
+    (a plan that moves one is refused too)."""
+    blocked = {c for c in cells if graph.succ[c] == (c,)}
+    try:
+        seqs = [[g] for g in queue_goals(graph, cells, goals)]
+        result = cbs(graph.layout, cells, seqs, time_limit=time_limit)
+    except PlanError:  # e.g. two AGVs heading for the same output point
+        return None
+    if not result.solved:
+        return None
+    paths = list(result.paths)
+    if any(len(p) != 1 for p, c in zip(paths, cells, strict=True) if c in blocked):
+        return None
+    return paths
 
 
 def queue_goals(graph: PlanGraph, cells: list[int], goals: list[int]) -> list[int]:
@@ -415,6 +436,9 @@ def _register_with_actors() -> None:
     from ..actors import register_actor  # agvsim.actors loads this package when a name is unknown
 
     register_planners(register_actor)
+    from .adg import register_adg  # built on the actors above, so imported once they exist
+
+    register_adg(register_actor)
 
 
 _register_with_actors()
