@@ -34,6 +34,7 @@ from .seeding import RowGenerators, actor_rngs, episode_seed
 
 __all__ = [
     "EVENTS",
+    "EXECUTIONS",
     "Actor",
     "EpisodeTrace",
     "Episodes",
@@ -127,6 +128,16 @@ class FleetView:
     def io_open(self) -> np.ndarray:
         """``[n_envs, n_io]`` which I/O points are open."""
         return _read_only(self._world.io_open)
+
+    @property
+    def ready(self) -> np.ndarray:
+        """AGVs whose move the world takes from the next ``act``: every AGV in the grid and in
+        lock-step physics; in asynchronous physics those whose own move has just ended (the
+        others' entries are ignored, so an actor that keeps per-AGV history updates only these)."""
+        ready = getattr(self._world, "ready", None)
+        if ready is None:
+            ready = np.ones((self.n_envs, self.n_agvs), dtype=bool)
+        return _read_only(ready)
 
     def distances(self, env: int, slot: np.ndarray, cell: np.ndarray) -> np.ndarray:
         """Path distances ``path_dist[slot, cell]`` as env ``env`` routes now (around failed AGVs).
@@ -411,15 +422,32 @@ def episode_success(world, envs: np.ndarray) -> np.ndarray:
     return (world.queue.done[envs] == world.queue.created[envs]).astype(np.float64)
 
 
-def make_world(world: World, layout: Layout, config, episodes: int = 1, physics=None):
+EXECUTIONS = ("lockstep", "async", "async-reserve")
+"""How the physics world executes moves: ``lockstep`` (every AGV moves together, refereed by the
+grid's conflict rule), ``async`` (each AGV decides when its own move ends, kept apart only by its
+safety layer and the policy's masks) and ``async-reserve`` (that plus cell reservation)."""
+
+
+def make_world(
+    world: World, layout: Layout, config, episodes: int = 1, physics=None, execution: str = "lockstep"
+):
     """A world for :func:`run_episodes`: ``grid`` (``episodes`` envs, one batch) or ``physics``
-    (one env; ``physics`` is its :class:`~agvsim.physics.config.PhysicsConfig`)."""
+    (one env; ``physics`` is its :class:`~agvsim.physics.config.PhysicsConfig`, ``execution`` one
+    of :data:`EXECUTIONS`, or an :class:`~agvsim.physics.asynchronous.AsyncConfig`)."""
     if world == "grid":
         from .grid import GridCore
 
         return GridCore(layout, config, n_envs=episodes)
     if world == "physics":
-        from .physics.world import PhysicsCore
+        if execution == "lockstep":
+            from .physics.world import PhysicsCore
 
-        return PhysicsCore(layout, config, physics)
+            return PhysicsCore(layout, config, physics)
+        from .physics.asynchronous import AsyncConfig, AsyncPhysicsCore
+
+        if not isinstance(execution, AsyncConfig):
+            if execution not in EXECUTIONS:
+                raise ValueError(f"execution must be one of {', '.join(EXECUTIONS)}, got {execution!r}")
+            execution = AsyncConfig(safety="reservation" if execution == "async-reserve" else "local")
+        return AsyncPhysicsCore(layout, config, physics, execution)
     raise ValueError(f"world must be 'grid' or 'physics', got {world!r}")

@@ -184,6 +184,10 @@ class GridCore(TaskLifecycle):
         self.occupant = np.full(n_envs * layout.n_cells, -1, dtype=np.int64)
         self._claim = np.zeros(n_envs * layout.n_cells, dtype=np.int64)  # scratch for _resolve
         self._agent_row = np.arange(n)[None, :]
+        self._acting: np.ndarray | None = None
+        """``[E, N]`` the AGVs that take part in this step, or None (every AGV, as on the grid).
+        Worlds whose AGVs move out of step (asynchronous physics) set it before stepping: the
+        others neither act nor are counted, and the step's facts come from :meth:`_move`."""
 
     # ================================================================== public API
     @property
@@ -280,14 +284,7 @@ class GridCore(TaskLifecycle):
     def step(self, actions) -> StepResult:
         """Advance every env by one step with ``actions`` ``[E, N]`` (``Move`` values)."""
         cfg = self.config
-        a = np.asarray(actions)
-        if a.dtype.kind not in "iu":
-            raise ValueError(f"actions must be integers (Move values), got dtype {a.dtype}")
-        a = a.astype(np.int64, copy=False)
-        if a.shape != self.pos.shape:
-            raise ValueError(f"actions must have shape {self.pos.shape} (envs, agvs), got {a.shape}")
-        if a.view(np.uint64).max() >= N_MOVES:  # negatives read as huge unsigned values
-            raise ValueError(f"actions must be Move values 0..{N_MOVES - 1}, got {a.min()}..{a.max()}")
+        a = self._check_actions(actions)
         if self._io_changed or self._io_waiting:
             self._retarget_io()
         frozen = self.frozen
@@ -297,6 +294,9 @@ class GridCore(TaskLifecycle):
         pos, target = self.pos, self.target
         waited = a == _WAIT
         new_pos, moved, static_hit, refused_by_agv = self._move(a, waited)
+        acting = self._acting
+        if acting is not None:
+            on_duty &= acting
 
         arrived = on_duty & (new_pos == target)
         at_park = self.phase == PARK
@@ -306,7 +306,7 @@ class GridCore(TaskLifecycle):
             reached &= ~has_io | self.io_open[self._env_col, np.maximum(self.target_io, 0)]
         if self._io_waiting:  # a parking cell reached while waiting for a point ends no leg
             reached &= ~self.io_wait
-            self.io_wait_steps += self.io_wait
+            self.io_wait_steps += self.io_wait if acting is None else self.io_wait & acting
         waits, refused, hits = waited & on_duty, refused_by_agv & on_duty, static_hit & on_duty
         terms = reward_terms(
             cfg.reward,
@@ -324,7 +324,7 @@ class GridCore(TaskLifecycle):
             self.occupant[(pos + self._cell_offset)[moved]] = -1
             self.occupant[(new_pos + self._cell_offset)[moved]] = mover_id
         self.pos = new_pos
-        self.t += 1
+        self._advance_clock()
         parked = arrived & at_park
         if _any(reached) or _any(parked):
             self._advance(reached, parked)
@@ -332,7 +332,7 @@ class GridCore(TaskLifecycle):
 
         agent_done = self.frozen.copy()
         terminated = agent_done.all(axis=1)
-        truncated = (self.t >= cfg.max_steps) & ~terminated
+        truncated = self._out_of_steps() & ~terminated
         ended = terminated | truncated
         final_envs, final = _NO_ENVS, {}
         if _any(ended):
@@ -346,9 +346,29 @@ class GridCore(TaskLifecycle):
             obs, mask, total(terms), as_dict(terms), agent_done, terminated, truncated, final_envs, final
         )
 
+    def _check_actions(self, actions) -> np.ndarray:
+        """``actions`` as an ``int64`` ``[E, N]`` array of Move values, or a one-line ValueError."""
+        a = np.asarray(actions)
+        if a.dtype.kind not in "iu":
+            raise ValueError(f"actions must be integers (Move values), got dtype {a.dtype}")
+        a = a.astype(np.int64, copy=False)
+        if a.shape != self.pos.shape:
+            raise ValueError(f"actions must have shape {self.pos.shape} (envs, agvs), got {a.shape}")
+        if a.view(np.uint64).max() >= N_MOVES:  # negatives read as huge unsigned values
+            raise ValueError(f"actions must be Move values 0..{N_MOVES - 1}, got {a.min()}..{a.max()}")
+        return a
+
     def observe(self) -> tuple[np.ndarray, np.ndarray]:
         """Observations and masks of the current state (fresh arrays)."""
         return self._observe()
+
+    def _advance_clock(self) -> None:
+        """One step has passed (worlds with their own clock count steps of simulated time)."""
+        self.t += 1
+
+    def _out_of_steps(self) -> np.ndarray:
+        """``[E]`` envs whose episode has used its ``max_steps``."""
+        return self.t >= self.config.max_steps
 
     def episode_metrics(self, envs) -> dict[str, np.ndarray]:
         """Route metrics and reward terms so far (fleet totals), one entry per env of ``envs``."""
@@ -554,9 +574,11 @@ class GridCore(TaskLifecycle):
         """Extra "blocked" flags per AGV and direction ``[E, N, 4]`` from sensors (none on the grid)."""
         return None
 
-    def _observe(self) -> tuple[np.ndarray, np.ndarray]:
+    def _observe(self, pos: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Observations and masks with the AGVs on ``pos`` (default: their cells, ``self.pos``)."""
         occupied = (self.occupant >= 0).reshape(self.n_envs, -1)
-        obs, mask = self.observer.observe(self.pos, self.target, occupied, self._sensed_blocked())
+        pos = self.pos if pos is None else pos
+        obs, mask = self.observer.observe(pos, self.target, occupied, self._sensed_blocked())
         frozen = self.frozen
         if _any(frozen):
             mask[frozen] = (1, 0, 0, 0, 0)

@@ -158,6 +158,70 @@ class ControllerConfig:
 
 
 @dataclass(frozen=True)
+class FidelityConfig:
+    """Noise and per-AGV variation on top of the ideal model (the fidelity ladder's upper rungs).
+
+    Everything is off by default (zeros), and with everything off the physics is bit for bit what
+    it was without this config. Every draw comes from generators seeded by ``seed`` and the
+    episode (:mod:`agvsim.physics.fidelity`), so a noisy episode replays identically. Presets of
+    the ladder's rungs are :data:`agvsim.physics.fidelity.RUNGS`.
+    """
+
+    seed: int = setting(0, ge=0)
+    """Mixed into every noise generator with the episode's seed: another value, other noise."""
+    range_std: float = setting(0.0, ge=0)
+    """Gaussian noise on every rangefinder reading that hits something, metres (clipped to
+    ``[0, rangefinder_cutoff]``)."""
+    range_dropout: float = setting(0.0, ge=0, le=1)
+    """Probability that a reading is lost (reads -1, "nothing seen", as a missed echo does)."""
+    pose_std: float = setting(0.0, ge=0)
+    """Standard deviation of the position error of the pose each AGV believes, metres, per axis.
+    The believed pose drives the controller and gives the cell an AGV reports (its observation).
+    The error is drawn anew each time the AGV's centre enters another cell and held until the
+    next, as a floor-code or reflector fix corrects a real AGV's estimate: a differential drive
+    cannot follow an estimate that jitters sideways every tick (it re-aims, never settles)."""
+    heading_std_deg: float = setting(0.0, ge=0, le=45)
+    """Standard deviation of the believed heading's error, degrees (drawn with the position's)."""
+    wheel_std: float = setting(0.0, ge=0, lt=1)
+    """Relative Gaussian noise on every wheel speed command (0.05: 5% of the command), drawn
+    per wheel and control tick."""
+    latency_ticks: int = setting(0, ge=0, le=100)
+    """Control ticks between the controller computing a wheel command and the motor getting it
+    (a ring buffer; the motors hold zero speed for the first ticks of an episode)."""
+    mass_spread: float = setting(0.0, ge=0, lt=1)
+    """Each AGV's chassis mass is scaled by a factor drawn uniformly from ``[1 - s, 1 + s]``."""
+    payload_max: float = setting(0.0, ge=0)
+    """Each AGV carries a payload drawn uniformly from ``[0, payload_max]`` kg on its chassis."""
+    friction_spread: float = setting(0.0, ge=0, lt=1)
+    """Each AGV's wheel-floor friction is scaled by a factor from ``[1 - s, 1 + s]``."""
+    motor_spread: float = setting(0.0, ge=0, lt=1)
+    """Each AGV's motor torque limit is scaled by a factor from ``[1 - s, 1 + s]``."""
+
+    def __post_init__(self) -> None:
+        check(self)
+
+    @property
+    def sensing(self) -> bool:
+        """Rangefinder noise or dropout is on."""
+        return self.range_std > 0 or self.range_dropout > 0
+
+    @property
+    def pose(self) -> bool:
+        """The believed pose differs from the true one."""
+        return self.pose_std > 0 or self.heading_std_deg > 0
+
+    @property
+    def actuation(self) -> bool:
+        """Wheel command noise or latency is on."""
+        return self.wheel_std > 0 or self.latency_ticks > 0
+
+    @property
+    def variation(self) -> bool:
+        """AGVs differ from each other (mass, payload, friction, motors)."""
+        return max(self.mass_spread, self.payload_max, self.friction_spread, self.motor_spread) > 0
+
+
+@dataclass(frozen=True)
 class PhysicsConfig:
     """The MuJoCo warehouse: simulation options, static geometry, rendering and the AGVs."""
 
@@ -217,6 +281,8 @@ class PhysicsConfig:
     """Parameters shared by every AGV."""
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     """Grid-action controller gains and tolerances."""
+    fidelity: FidelityConfig = field(default_factory=FidelityConfig)
+    """Sensor and actuator noise, latency and per-AGV variation (all off by default)."""
 
     def __post_init__(self) -> None:
         check(self)

@@ -25,6 +25,14 @@ AGVs (no Python loop over AGVs):
   within ``pos_tol`` it turns to the final heading.
 - **settled**: within ``pos_tol`` and ``yaw_tol_deg`` of the target and nearly stopped
   (``settle_speed``, ``settle_yaw_rate``).
+- **speed limit** (optional, :attr:`GridActionController.speed_limit`): a per-AGV cap on
+  ``|v|`` applied before the acceleration limit, so an AGV told to slow down or stop (by a safety
+  layer, or while it waits for a cell) brakes at ``max_accel`` and resumes once the cap lifts.
+  Without one (None) the law is exactly the one above.
+
+Lock-step worlds command every AGV at once; asynchronous ones pass ``which`` to
+:meth:`~GridActionController.command` to give new moves to the AGVs whose move ended while the
+others go on with theirs.
 
 ``(v, w)`` become wheel speeds with the track width and wheel radius:
 ``left = (v - w b / 2) / r``, ``right = (v + w b / 2) / r``.
@@ -50,6 +58,7 @@ class Phase(IntEnum):
 
 
 _TWO_PI = 2.0 * np.pi
+_PATH_STATE = ("target_cell", "_tx", "_ty", "target_yaw", "_fc", "_fs", "_path_yaw", "_pc", "_ps", "turning")
 _SIDES = np.array([-1.0, 1.0])  # left wheel, right wheel
 
 
@@ -85,6 +94,8 @@ class GridActionController:
         self._k_turn, self._k_dist, self._k_heading = c.k_turn, c.k_dist, c.k_heading
         self._k_cross_v = c.k_cross / a.max_speed
         self.target_cell = np.zeros(n_agvs, dtype=np.int64)
+        self.speed_limit: np.ndarray | None = None
+        """``[n]`` cap on ``|v|`` in m/s (0 stops the AGV; it may still turn in place), or None."""
         self.v_cmd = np.zeros(n_agvs)
         self.w_cmd = np.zeros(n_agvs)
         self.command_targets(self.target_cell, np.zeros(n_agvs), turn=False)
@@ -107,18 +118,24 @@ class GridActionController:
         self.v_cmd = np.zeros(self.n)
         self.w_cmd = np.zeros(self.n)
 
-    def command(self, moves, current_cells=None) -> np.ndarray:
+    def command(self, moves, current_cells=None, which=None) -> np.ndarray:
         """Set targets from one grid move per AGV and return the target cells.
 
         Args:
             moves: ``[n]`` :class:`~agvsim.moves.Move` values.
             current_cells: ``[n]`` flat cells the moves start from (default: the last targets,
                 which is where settled AGVs stand).
+            which: ``[n]`` bool, the AGVs to command (default all); the others keep their targets
+                and their entries of ``moves`` and ``current_cells`` are ignored.
         """
         moves = np.asarray(moves, dtype=np.int64).reshape(self.n)
         if ((moves < 0) | (moves >= len(Move))).any():
             raise ValueError(f"moves must be Move values 0..{len(Move) - 1}, got {moves.tolist()}")
         cells = self.target_cell if current_cells is None else np.asarray(current_cells, dtype=np.int64)
+        if which is not None:
+            which = np.asarray(which, dtype=bool).reshape(self.n)
+            moves = np.where(which, moves, Move.WAIT)
+            cells = np.where(which, cells.reshape(self.n), self.target_cell)
         row, col = np.divmod(cells.reshape(self.n), self.layout.width)
         row, col = row + DELTAS[moves, 0], col + DELTAS[moves, 1]
         off = (row < 0) | (row >= self.layout.height) | (col < 0) | (col >= self.layout.width)
@@ -126,17 +143,21 @@ class GridActionController:
             raise ValueError(f"moves lead AGVs {np.flatnonzero(off).tolist()} off the grid")
         moving = moves != Move.WAIT
         yaw = np.where(moving, move_heading(np.where(moving, moves, Move.EAST)), self.target_yaw)
-        self.command_targets(row * self.layout.width + col, yaw, turn=moving)
+        self.command_targets(row * self.layout.width + col, yaw, turn=moving, which=which)
         return self.target_cell.copy()
 
-    def command_targets(self, cells, yaws, turn=True) -> None:
+    def command_targets(self, cells, yaws, turn=True, which=None) -> None:
         """Set target cells and headings directly (e.g. a pure turn: same cell, new heading).
 
         Args:
             cells: ``[n]`` flat target cells.
             yaws: ``[n]`` target headings in radians.
             turn: ``[n]`` bool (or scalar): start with the turn-in-place phase.
+            which: ``[n]`` bool, the AGVs to set (default all); the others keep everything.
         """
+        kept = None
+        if which is not None:
+            kept = (np.asarray(which, dtype=bool).reshape(self.n), self._path_state())
         self.target_cell = np.asarray(cells, dtype=np.int64).reshape(self.n).copy()
         xy = cell_to_xy(self.layout, self.target_cell, self.cfg.cell_size)
         self._tx, self._ty = xy[:, 0].copy(), xy[:, 1].copy()
@@ -145,6 +166,13 @@ class GridActionController:
         # The path heading starts as the final heading; it only differs after a re-aim.
         self._path_yaw, self._pc, self._ps = self.target_yaw.copy(), self._fc.copy(), self._fs.copy()
         self.turning = np.broadcast_to(np.asarray(turn, dtype=bool), (self.n,)).copy()
+        if kept is not None:
+            which, old = kept
+            for name, value in zip(_PATH_STATE, old, strict=True):
+                setattr(self, name, np.where(which, getattr(self, name), value))
+
+    def _path_state(self) -> tuple[np.ndarray, ...]:
+        return tuple(getattr(self, name) for name in _PATH_STATE)
 
     # ------------------------------------------------------------------ control law
     def update(self, xy, yaw, speed, yaw_rate) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -205,6 +233,9 @@ class GridActionController:
             np.minimum(np.minimum(np.sqrt(abs_d * self._two_brake), abs_d * self._k_dist), self._v_max), d
         )
         v[turning] = 0.0
+        cap = self.speed_limit
+        if cap is not None:
+            v = np.minimum(np.maximum(v, -cap), cap)
         v = np.minimum(np.maximum(v, self.v_cmd - self._dv), self.v_cmd + self._dv)
 
         # Yaw rate. TURN: trapezoid on the heading error. DRIVE: P on the heading error to the

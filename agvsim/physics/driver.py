@@ -22,6 +22,7 @@ import numpy as np
 from ..layout import Layout
 from .config import PhysicsConfig
 from .controller import GridActionController
+from .fidelity import Fidelity
 from .frames import xy_to_cell
 from .index import CONTACT_KINDS, ModelIndex
 from .model import build_model, default_start_cells
@@ -66,6 +67,28 @@ class MacroReport:
         return {kind: self.contact_ticks[:, k] for k, kind in enumerate(CONTACT_KINDS)}
 
 
+@dataclass
+class TickRun:
+    """Running totals of a stretch of control ticks (:meth:`PhysicsDriver.begin`)."""
+
+    t_start: float
+    """Simulated time the run began."""
+    state: tuple[np.ndarray, ...]
+    """``(x, y, yaw, speed, yaw_rate)`` of every AGV after the latest tick."""
+    contact_ticks: np.ndarray
+    """``[n, kinds]`` ticks with a contact of each kind so far."""
+    touching: np.ndarray
+    """``[n, kinds]`` bool: contacts of each kind in the latest tick."""
+    pairs: set[tuple[int, int]]
+    """AGV pairs that touched."""
+    distance: np.ndarray
+    """``[n]`` metres driven."""
+    work: np.ndarray
+    """``[n]`` sum of ``|torque * wheel speed|`` over physics steps (times the timestep: joules)."""
+    min_gap2: float
+    """Smallest squared centre distance of two AGVs."""
+
+
 class PhysicsDriver:
     """A warehouse simulation driven by grid moves.
 
@@ -107,6 +130,9 @@ class PhysicsDriver:
         else:
             motor = self._motor
             self._write_ctrl = lambda wheels: self.data.ctrl.__setitem__(motor, wheels.reshape(-1))
+        # Noise, latency and per-AGV variation (PhysicsConfig.fidelity; a no-op when all off).
+        self.fidelity = Fidelity(self.cfg, self.model, self.index)
+        self._write_ctrl = self.fidelity.wrap_writer(self._write_ctrl)
         self._not_self = np.where(np.eye(n_agvs, dtype=bool), np.inf, 0.0)
         self.reset(cells, start_headings)
 
@@ -121,9 +147,13 @@ class PhysicsDriver:
     def n_agvs(self) -> int:
         return self.index.n_agvs
 
-    def reset(self, cells=None, headings=None) -> None:
-        """Put the AGVs on ``cells`` (default: the model's start poses) at rest."""
+    def reset(self, cells=None, headings=None, noise_key: tuple[int, ...] | None = None) -> None:
+        """Put the AGVs on ``cells`` (default: the model's start poses) at rest.
+
+        ``noise_key`` (e.g. ``(seed, episode)``) reseeds the fidelity noise and variation.
+        """
         mujoco.mj_resetData(self.model, self.data)
+        self.fidelity.reset(self.data, noise_key)
         if cells is None:
             mujoco.mj_forward(self.model, self.data)
             cells = self.cells()
@@ -142,6 +172,16 @@ class PhysicsDriver:
         """``[n]`` cell of each AGV's centre (from the continuous pose; -1 off the grid)."""
         return xy_to_cell(self.layout, self.poses()[0], self.cfg.cell_size)
 
+    def believed_poses(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(xy [n, 2], yaw [n])`` the AGVs believe they have (:meth:`poses` without pose noise)."""
+        x, y, yaw, _, _ = planar_arrays(self.data, self.index)
+        x, y, yaw = self.fidelity.believe(x, y, yaw)
+        return np.column_stack([x, y]), yaw
+
+    def believed_cells(self) -> np.ndarray:
+        """``[n]`` cell each AGV believes its centre is in (-1 off the grid)."""
+        return xy_to_cell(self.layout, self.believed_poses()[0], self.cfg.cell_size)
+
     def rangefinders(self) -> np.ndarray:
         """``[n, 4]`` latest front, back, left, right ranges in metres.
 
@@ -149,7 +189,7 @@ class PhysicsDriver:
         cutoff); -1 means the ray hit nothing at all. They are refreshed every
         ``AGVConfig.rangefinder_period`` seconds of simulated time.
         """
-        return self.data.sensordata[self.index.rangefinder].copy()
+        return self.fidelity.ranges(self.data.sensordata[self.index.rangefinder])
 
     def macro_step(self, moves, timeout_s: float | None = None, current_cells=None) -> MacroReport:
         """Execute one move per AGV and run physics until all settle or ``timeout_s`` passes.
@@ -162,53 +202,84 @@ class PhysicsDriver:
         Raises:
             PhysicsError: the simulation diverged (names the AGV and time).
         """
-        d, ix, ctl = self.data, self.index, self.controller
-        n, k, dec = self.n_agvs, len(CONTACT_KINDS), self.cfg.control_decimation
+        ctl = self.controller
         tick = self.cfg.control_dt
         timeout = self.cfg.controller.timeout_s if timeout_s is None else timeout_s
         targets = ctl.command(moves, current_cells)
-        t_start = d.time
-        contact_ticks = np.zeros((n, k), dtype=np.int64)
-        pairs: set[tuple[int, int]] = set()
-        distance, work = np.zeros(n), np.zeros(n)
-        torque_h, speed_h = ix.torque_history, ix.speed_history
-        x, y, yaw, speed, yaw_rate = planar_arrays(d, ix)
-        min_gap2 = self._min_gap2(x, y)
+        run = self.begin()
         timed_out = True
         for _ in range(max(1, int(np.ceil(timeout / tick - 1e-9)))):
-            wheels, settled = ctl.tick(x, y, yaw, speed, yaw_rate)
+            wheels, settled = self.control(run)
             if settled.all():
                 timed_out = False
                 break
-            self._write_ctrl(wheels)
-            self._stepper.step(dec)
-            history = d.history
-            work += np.abs(history[torque_h] * history[speed_h]).sum(axis=(1, 2))
-            px, py = x, y
-            x, y, yaw, speed, yaw_rate = planar_arrays(d, ix)
-            dx, dy = x - px, y - py
-            distance += np.sqrt(dx * dx + dy * dy)
-            if n > 1:
-                min_gap2 = min(min_gap2, self._min_gap2(x, y))
-            if d.sensordata[ix.bumper].any():
-                summary = contact_pairs(self.model, d, ix)
-                contact_ticks += summary.flags
-                pairs.update(map(tuple, summary.agv_pairs.tolist()))
+            self.advance(run, wheels)
         else:
-            settled = ctl.settled(np.column_stack([x, y]), yaw, speed, yaw_rate)
+            x, y, yaw, speed, yaw_rate = run.state
+            bx, by, byaw = self.fidelity.believe(x, y, yaw)
+            settled = ctl.settled(np.column_stack([bx, by]), byaw, speed, yaw_rate)
             timed_out = not settled.all()
-        energy = work * self.cfg.timestep
-        min_gap = float(np.sqrt(min_gap2)) - 2.0 * self.cfg.agv.footprint_radius
+        return self.report(run, settled, timed_out, targets)
+
+    # ------------------------------------------------------------------ control ticks
+    # The pieces of a macro-step, for worlds that decide per tick when to stop (asynchronous
+    # execution): begin() a run, then per tick control() and advance(), then report().
+    def begin(self) -> TickRun:
+        """Start accumulating a stretch of control ticks from the state now."""
+        state = planar_arrays(self.data, self.index)
+        n = self.n_agvs
+        return TickRun(
+            t_start=self.data.time,
+            state=state,
+            contact_ticks=np.zeros((n, len(CONTACT_KINDS)), dtype=np.int64),
+            touching=np.zeros((n, len(CONTACT_KINDS)), dtype=bool),
+            pairs=set(),
+            distance=np.zeros(n),
+            work=np.zeros(n),
+            min_gap2=self._min_gap2(state[0], state[1]),
+        )
+
+    def control(self, run: TickRun) -> tuple[np.ndarray, np.ndarray]:
+        """One controller update on the run's state: ``([n, 2] wheel speeds, settled [n])``."""
+        x, y, yaw, speed, yaw_rate = run.state
+        return self.controller.tick(*self.fidelity.believe(x, y, yaw), speed, yaw_rate)
+
+    def advance(self, run: TickRun, wheels: np.ndarray) -> None:
+        """Send ``wheels``, step physics for one control period and add it to ``run``."""
+        d, ix = self.data, self.index
+        self._write_ctrl(wheels)
+        self._stepper.step(self.cfg.control_decimation)
+        history = d.history
+        run.work += np.abs(history[ix.torque_history] * history[ix.speed_history]).sum(axis=(1, 2))
+        px, py = run.state[0], run.state[1]
+        run.state = planar_arrays(d, ix)
+        x, y = run.state[0], run.state[1]
+        dx, dy = x - px, y - py
+        run.distance += np.sqrt(dx * dx + dy * dy)
+        if self.n_agvs > 1:
+            run.min_gap2 = min(run.min_gap2, self._min_gap2(x, y))
+        if d.sensordata[ix.bumper].any():
+            summary = contact_pairs(self.model, d, ix)
+            run.contact_ticks += summary.flags
+            run.touching = summary.flags > 0
+            run.pairs.update(map(tuple, summary.agv_pairs.tolist()))
+        elif run.touching.any():
+            run.touching[:] = False
+
+    def report(self, run: TickRun, settled: np.ndarray, timed_out: bool, targets: np.ndarray) -> MacroReport:
+        """The :class:`MacroReport` of ``run``."""
+        x, y = run.state[0], run.state[1]
+        min_gap = float(np.sqrt(run.min_gap2)) - 2.0 * self.cfg.agv.footprint_radius
         return MacroReport(
             settled=settled,
-            time_s=d.time - t_start,
+            time_s=self.data.time - run.t_start,
             timed_out=timed_out,
             target_cells=targets,
             cells=xy_to_cell(self.layout, np.column_stack([x, y]), self.cfg.cell_size),
-            contact_ticks=contact_ticks,
-            contact_time=contact_ticks * tick,
-            agv_pairs=tuple(sorted(pairs)),
-            distance=distance,
-            energy=energy,
+            contact_ticks=run.contact_ticks,
+            contact_time=run.contact_ticks * self.cfg.control_dt,
+            agv_pairs=tuple(sorted(run.pairs)),
+            distance=run.distance,
+            energy=run.work * self.cfg.timestep,
             min_clearance=min_gap,
         )

@@ -24,6 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..grid import GridConfig, GridCore
+from ..grid.lifecycle import LEG2
 from ..layout import Layout
 from ..moves import N_MOVES, Move
 from .config import PhysicsConfig
@@ -73,6 +74,10 @@ class PhysicsCore(GridCore):
         self._sensor_dirs = _sensor_directions()
         self._kind = {kind: k for k, kind in enumerate(CONTACT_KINDS)}
         self.physical = {name: np.zeros(self.n_agvs) for name in PHYSICAL_METRICS}
+        self._task_began = np.zeros(self.n_agvs)  # simulated time each AGV took its task
+        self.deliveries: list[tuple[int, int, float, float]] = []
+        """``(agv, task_id, estimated_s, measured_s)`` of every task delivered this episode: the
+        grid's estimate (``delivery_time``) beside the simulated seconds from assignment to drop-off."""
 
     @property
     def model(self):
@@ -87,12 +92,30 @@ class PhysicsCore(GridCore):
         of that seed (the same start cells, tasks and assignment as env ``first_episode`` of a grid
         batch with that seed), driven from rest on its start cells."""
         super().reset(seed=seed, envs=envs, replicate=replicate, first_episode=first_episode)
-        self.driver.reset(self.pos[0], np.zeros(self.n_agvs))
+        key = None if seed is None else (seed, first_episode)  # the seed rule, for the fidelity noise
+        self.driver.reset(self.pos[0], np.zeros(self.n_agvs), noise_key=key)
         for value in self.physical.values():
             value[:] = 0
         self.physical["min_clearance"][:] = np.inf
+        self._task_began[:] = 0.0  # the tasks taken at reset begin with the clock
+        self.deliveries = []
         self.last_report = None
         return self._observe()
+
+    # ------------------------------------------------------------------ measured delivery times
+    def _start(self, e: np.ndarray, i: np.ndarray, fields) -> None:
+        super()._start(e, i, fields)
+        self._task_began[i] = self.data.time
+
+    def _advance(self, reached: np.ndarray, parked: np.ndarray) -> None:
+        finished = reached & (self.phase == LEG2)
+        if finished.any():
+            e, i = np.nonzero(finished)
+            estimated, now = self._time_on_task(e, i), self.data.time
+            ids = self.task["task_id"][e, i]
+            for agv, task, est in zip(i.tolist(), ids.tolist(), estimated.tolist(), strict=True):
+                self.deliveries.append((agv, task, est, now - float(self._task_began[agv])))
+        super()._advance(reached, parked)
 
     # ------------------------------------------------------------------ moves
     def _move(self, a: np.ndarray, waited: np.ndarray):
@@ -105,7 +128,8 @@ class PhysicsCore(GridCore):
         commanded = np.where(planned, a, Move.WAIT)[0]
         report = self.driver.macro_step(commanded, current_cells=pos[0])
         self.last_report = report
-        cells = np.where(report.cells >= 0, report.cells, pos[0])
+        believed = report.cells if not self.physics.fidelity.pose else self.driver.believed_cells()
+        cells = np.where(believed >= 0, believed, pos[0])
         new_pos = cells[None, :].astype(np.int64)
         moved = new_pos != pos
         touched = report.contact_ticks > 0  # [N, kinds]
@@ -128,7 +152,7 @@ class PhysicsCore(GridCore):
     def _sensed_blocked(self) -> np.ndarray:
         """``[1, N, 4]`` north/south/west/east blocked by something the rangefinders see."""
         ranges = self.driver.rangefinders()  # [N, 4] front, back, left, right (-1: nothing)
-        _, yaw = self.driver.poses()
+        _, yaw = self.driver.believed_poses()
         quarter = np.round(yaw / (np.pi / 2)).astype(np.int64) % 4
         world = self._sensor_dirs[quarter]  # [N, 4] move index of each sensor
         near = (ranges >= 0) & (ranges < self.sense_range)
@@ -149,4 +173,6 @@ class PhysicsCore(GridCore):
         for name, value in self.physical.items():
             total = value.min() if name == "min_clearance" else value.sum()
             out[name] = np.array([total if name != "sim_time" else value.max()])
+        measured = [d[3] for d in self.deliveries]
+        out["delivery_time_measured"] = np.array([np.mean(measured) if measured else np.nan])
         return out

@@ -3,7 +3,9 @@
 The actor steps through :class:`~agvsim.rl.ppo.PolicyStep`, the policy step the training
 collector uses (sliding window of observations, masked logits, greedy or sampled), so a loaded
 policy acts exactly as it did in training on the same observations. Sampled moves of env ``k``
-come from the runner's ``rngs[k]`` only (the seed rule).
+come from the runner's ``rngs[k]`` only (the seed rule). In asynchronous physics an AGV's window
+takes a new observation only when it is ready (its own move has ended, ``FleetView.ready``), so
+each window holds that AGV's observations at its own decisions, as on the grid.
 
 A checkpoint acts on the layout embedded in it, never on whatever its config's layout path
 points at now, so it works from any directory and after the layout file has gone.
@@ -82,7 +84,13 @@ class CheckpointActor:
 
     def act(self, obs: np.ndarray, mask: np.ndarray, view) -> np.ndarray:
         if self._started:
-            self._step.push(obs)
+            ready = None if view is None else view.ready
+            if ready is None or ready.all():
+                self._step.push(obs)
+            else:  # asynchronous physics: only the AGVs about to move have a new observation
+                window = self._step.window.buffer  # [E, N, length, dim]
+                window[ready, :-1] = window[ready, 1:]
+                window[ready, -1] = obs[ready]
         else:
             self._step.start(obs)
             self._started = True

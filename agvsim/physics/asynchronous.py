@@ -1,0 +1,337 @@
+"""Asynchronous execution in physics: every AGV decides again when its own move ends, with no referee.
+
+The lock-step physics world (:class:`~agvsim.physics.world.PhysicsCore`) waits until every AGV
+has settled and lets the grid's conflict rule referee every move first, so a fleet never meets
+what continuous dynamics brings. :class:`AsyncPhysicsCore` drops both:
+
+- **Out of step.** :meth:`~AsyncPhysicsCore.step` gives new moves to the AGVs that are
+  :attr:`~AsyncPhysicsCore.ready` (the others' entries are ignored), then runs control ticks
+  until at least one AGV's move has ended: it settled on its target, its wait ran out
+  (``wait_s``), it timed out (``move_timeout_s``), or its bumper met something new. Turning takes
+  longer than driving straight, so AGVs soon fall out of step. Only the AGVs whose move ended take
+  part in the step's grid bookkeeping (reward terms, counters, arrivals, tasks: the one
+  implementation in :class:`~agvsim.grid.GridCore`, through its ``_acting`` mask), each with the
+  move it executed; the others neither act nor are counted. They are the ``ready`` ones next.
+- **No referee.** Moves are refused only by the move table (static obstacles, the edge, one-way
+  lanes). Observations and masks come from the poses at that moment (the cells the AGV centres
+  are in) and the rangefinders (:meth:`PhysicsCore._sensed_blocked`). What keeps AGVs apart is
+  what a real fleet has, in two variants (``AsyncConfig.safety``): ``"local"``, the safety layer
+  of each AGV (:mod:`agvsim.physics.safety`) and the policy's own masks; ``"reservation"``, that
+  plus decentralised cell tokens (:mod:`agvsim.physics.reservation`).
+
+A move that ends off its target (a timeout, a bumper stop) or that touched another AGV counts as
+a conflict, one that touched a static obstacle as an obstacle hit (both earn ``r_o``), as in
+lock-step physics. The grid's counters keep their meaning per decision.
+
+Episode length: each AGV gets ``max_steps`` decisions (moves, waits included); the episode is
+truncated once every AGV that is not finished or failed has used them and its last move has
+ended, and terminated when every AGV is. ``t`` counts grid steps of simulated time
+(``sim_time / step_time``, the grid's seconds per step), so task releases and ``Stop(steps=...)``
+keep their meaning in time.
+
+Metrics added to the physics world's: ``deadlocks`` (an AGV on duty whose pose has not moved by
+``still_m`` for ``deadlock_s`` simulated seconds, counted once per stall), ``safety_stops``
+(times the safety layer brought an AGV that wanted to drive to a stop), ``reservation_waits``
+(times an AGV had to wait for a cell's token), ``decisions`` and ``move_time_mean`` /
+``move_time_max`` (seconds of the moves that drove: :attr:`AsyncPhysicsCore.moves` keeps every
+move for a distribution), beside ``delivery_time_measured`` and the physical metrics.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal, NamedTuple
+
+import numpy as np
+
+from ..grid import GridConfig, GridCore
+from ..grid.lifecycle import IDLE
+from ..layout import Layout
+from ..moves import Move
+from ..typed import check, setting
+from .config import PhysicsConfig
+from .driver import TickRun
+from .index import AGV_KIND
+from .reservation import ReservationTable
+from .safety import SafetyLayer
+from .world import PhysicsCore
+
+SAFETY = ("local", "reservation")
+"""The two ways :class:`AsyncPhysicsCore` keeps AGVs apart (``AsyncConfig.safety``)."""
+ASYNC_METRICS = (
+    "deadlocks",
+    "safety_stops",
+    "reservation_waits",
+    "decisions",
+    "move_time_mean",
+    "move_time_max",
+    "delivery_time_measured",
+)
+"""Episode metrics the asynchronous world adds to lock-step physics' (which reports the last too)."""
+
+_WAIT = int(Move.WAIT)
+_EPS = 1e-9
+
+
+@dataclass(frozen=True)
+class AsyncConfig:
+    """How the asynchronous world executes moves and keeps AGVs apart."""
+
+    safety: Literal["local", "reservation"] = "local"
+    """``local``: each AGV's safety layer only; ``reservation``: plus cell tokens."""
+    stop_gap: float = setting(0.1, gt=0)
+    """The safety layer stops an AGV this many metres short of what its rangefinder ahead sees."""
+    bumper_stop: bool = True
+    """A new bumper contact ends the AGV's move where it is (it decides again)."""
+    wait_s: float = setting(1.0, gt=0)
+    """Seconds a ``WAIT`` (or a move the move table refuses) lasts; the grid's step is 1 m / 1 m/s."""
+    move_timeout_s: float = setting(8.0, gt=0)
+    """A move that has not settled after this many seconds ends where the AGV is."""
+    deadlock_s: float = setting(20.0, gt=0)
+    """An AGV on duty that has not moved for this many simulated seconds is deadlocked."""
+    still_m: float = setting(0.05, gt=0)
+    """Moving less than this many metres counts as not moving."""
+
+    def __post_init__(self) -> None:
+        check(self)
+
+
+class MoveRecord(NamedTuple):
+    """One executed move of one AGV."""
+
+    agv: int
+    move: int
+    """The :class:`~agvsim.moves.Move` chosen."""
+    seconds: float
+    """Simulated seconds from its start to its end."""
+    reached: bool
+    """It ended on its target cell (settled, or a wait held its cell)."""
+    drove: bool
+    """A real move (not a wait, not refused by the move table)."""
+
+
+class AsyncPhysicsCore(PhysicsCore):
+    """One physics warehouse whose AGVs move out of step (see the module docstring).
+
+    Args:
+        layout: The warehouse.
+        config: Grid config (fleet, ``max_steps`` as each AGV's decision budget, reward, tasks).
+        physics: Physics config.
+        execution: Safety variant and timings (:class:`AsyncConfig`).
+        sense_range: As in :class:`PhysicsCore` (rangefinder range, in cells, that blocks a move).
+    """
+
+    def __init__(
+        self,
+        layout: Layout,
+        config: GridConfig | None = None,
+        physics: PhysicsConfig | None = None,
+        execution: AsyncConfig | None = None,
+        sense_range: float = 0.6,
+    ):
+        super().__init__(layout, config, physics, traffic_control=False, sense_range=sense_range)
+        self.execution = ex = execution or AsyncConfig()
+        n = self.n_agvs
+        self.safety = SafetyLayer(self.physics, n, ex.stop_gap)
+        self.reservations = None
+        if ex.safety == "reservation":
+            self.reservations = ReservationTable(
+                layout, n, self.physics.cell_size, self.physics.agv.footprint_radius
+            )
+        self.ready = np.ones((1, n), dtype=bool)
+        """``[1, N]`` AGVs whose next action :meth:`step` uses (their move has ended)."""
+        self.decisions = np.zeros(n, dtype=np.int64)
+        self.moves: list[MoveRecord] = []
+        """Every move that ended this episode, in order."""
+        self.events = {name: np.zeros(n) for name in ("deadlocks", "safety_stops", "reservation_waits")}
+        self._chosen = np.zeros(n, dtype=np.int64)  # the move each AGV executes (for the grid's counters)
+        self._driven = np.zeros(n, dtype=np.int64)  # what physics drives (WAIT for a refused move)
+        self._t0 = np.zeros(n)
+        self._hit = np.zeros(n, dtype=bool)  # refused by the move table
+        self._contacts = np.zeros((n, len(self._kind)), dtype=np.int64)  # ticks of contact this move
+        self._active = np.zeros(n, dtype=bool)  # has a move running
+        self._wants = np.zeros(n, dtype=bool)  # waits for its target cell's token
+        self._touching = np.zeros(n, dtype=bool)
+        self._anchor = np.zeros((n, 2))
+        self._still_since = np.zeros(n)
+        self._deadlocked = np.zeros(n, dtype=bool)
+        self._result = None
+
+    # ------------------------------------------------------------------ episodes
+    def reset(self, seed: int | None = None, envs=None, replicate: bool = False, first_episode: int = 0):
+        obs = super().reset(seed=seed, envs=envs, replicate=replicate, first_episode=first_episode)
+        self.ready[:] = True
+        self.decisions[:] = 0
+        self.moves = []
+        for value in self.events.values():
+            value[:] = 0
+        self._active[:] = False
+        self._wants[:] = False
+        self._touching[:] = False
+        self._deadlocked[:] = False
+        self._anchor[:] = self.driver.poses()[0]
+        self._still_since[:] = 0.0
+        self.safety.reset()
+        self.driver.controller.speed_limit = np.full(self.n_agvs, np.inf)
+        if self.reservations is not None:
+            self.reservations.reset(self.pos[0])
+        return obs
+
+    def step(self, actions):
+        """Start the ready AGVs' ``actions`` ``[1, N]``, run physics until a move ends, then count
+        the AGVs whose move ended (module docstring). Returns the grid's :class:`StepResult`."""
+        a = self._check_actions(actions)[0]
+        if not (self.ready.any() or self._active.any()):
+            raise ValueError("step: no AGV has a move left in this episode (it has ended); reset first")
+        start = self.ready[0].copy()
+        self._begin(start, np.where(self.frozen[0], _WAIT, a))
+        self._result = self._run()
+        self._acting = self._result[4][None]
+        try:
+            result = GridCore.step(self, self._chosen[None].copy())
+        finally:
+            self._acting = None
+        ended = self._result[4]
+        self.ready[0] = ended & ((self.decisions < self.config.max_steps) | self.frozen[0])
+        return result
+
+    def _begin(self, start: np.ndarray, a: np.ndarray) -> None:
+        """Give the AGVs of mask ``start`` their moves ``a`` (the others go on)."""
+        ctl = self.driver.controller
+        waited = a == _WAIT
+        dest, moving, static_hit = self._plan(a[None], waited[None])
+        moving, hit = moving[0] & start, static_hit[0] & start
+        driven = np.where(moving, a, _WAIT)
+        ctl.command(driven, current_cells=self.pos[0], which=start)
+        self._chosen[start], self._driven[start] = a[start], driven[start]
+        self._hit[start] = hit[start]
+        self._t0[start] = self.data.time
+        self._contacts[start] = 0
+        self._active |= start
+        self.decisions += start & ~self.frozen[0]
+        if self.reservations is not None:
+            self._wants[start] = moving[start] & (dest[0][start] != self.pos[0][start])
+        self.ready[:] = False
+
+    def _run(self):
+        """Control ticks until a move ends; the grid facts of the step for :meth:`_move`."""
+        drv, ex = self.driver, self.execution
+        ctl = drv.controller
+        run = drv.begin()
+        waits = self._driven == _WAIT
+        while True:
+            hold = self._reserve(run)
+            cap = self.safety.speed_limit(drv.rangefinders(), ctl.v_cmd)
+            cap[hold] = 0.0
+            ctl.speed_limit = cap
+            wheels, settled = drv.control(run)
+            drv.advance(run, wheels)
+            now = self.data.time
+            touching = run.touching.any(axis=1)
+            self._contacts += run.touching
+            driving = self._active & ~waits & ~ctl.turning & ~settled & ~hold
+            self.events["safety_stops"] += self.safety.update(cap, driving)
+            self._watch_deadlocks(run, now)
+            elapsed = now - self._t0
+            timed_out = ~settled & (elapsed >= ex.move_timeout_s - _EPS)
+            done = np.where(waits, elapsed >= ex.wait_s - _EPS, settled) | timed_out
+            if ex.bumper_stop:
+                done |= ~waits & touching & ~self._touching
+            self._touching = touching
+            ended = self._active & done
+            if ended.any():
+                break
+        return self._facts(run, ended, waits, timed_out & ended, elapsed)
+
+    def _reserve(self, run: TickRun) -> np.ndarray:
+        """``[n]`` AGVs still waiting for their target cell's token (none without reservation)."""
+        res = self.reservations
+        if res is None:
+            return np.zeros(self.n_agvs, dtype=bool)
+        target = self.driver.controller.target_cell
+        res.release(np.column_stack([run.state[0], run.state[1]]), target)
+        if self._wants.any():
+            waiting_before = self._wants.copy()
+            self._wants &= ~res.request(self._wants, target)
+            # A wait is counted when a request is first refused (the tick the move starts).
+            fresh = self._wants & waiting_before & (self.data.time - self._t0 < _EPS)
+            self.events["reservation_waits"] += fresh
+        return self._wants.copy()
+
+    def _watch_deadlocks(self, run: TickRun, now: float) -> None:
+        x, y = run.state[0], run.state[1]
+        dx, dy = x - self._anchor[:, 0], y - self._anchor[:, 1]
+        on_duty = (self.phase[0] != IDLE) & ~self.frozen[0]
+        fresh = (dx * dx + dy * dy > self.execution.still_m**2) | ~on_duty
+        if fresh.any():
+            self._anchor[fresh, 0], self._anchor[fresh, 1] = x[fresh], y[fresh]
+            self._still_since[fresh] = now
+            self._deadlocked &= ~fresh
+        stuck = on_duty & ~self._deadlocked & (now - self._still_since >= self.execution.deadlock_s - _EPS)
+        if stuck.any():
+            self.events["deadlocks"] += stuck
+            self._deadlocked |= stuck
+
+    def _facts(self, run: TickRun, ended, waits, timed_out, elapsed):
+        """What the step means for the grid: ``(new_pos, moved, static_hit, refused, ended)`` ``[N]``."""
+        drv = self.driver
+        target = drv.controller.target_cell
+        pos = self.pos[0]
+        seen = drv.believed_cells()
+        cells = np.where(seen >= 0, seen, pos)
+        new_pos = np.where(ended, cells, pos)
+        reached = cells == target
+        agv_contact = self._contacts[:, AGV_KIND] > 0
+        static_contact = (self._contacts > 0).any(axis=1) & ~agv_contact
+        drove = ~waits
+        static_hit = ended & (self._hit | static_contact)
+        refused = ended & (agv_contact | (drove & ~reached & ~static_contact))
+        moved = ended & (new_pos != pos)
+        for agv in np.flatnonzero(ended).tolist():
+            self.moves.append(
+                MoveRecord(
+                    agv, int(self._chosen[agv]), float(elapsed[agv]), bool(reached[agv]), bool(drove[agv])
+                )
+            )
+        self._active &= ~ended
+        self._wants &= ~ended
+        report = drv.report(run, ~timed_out, bool(timed_out.any()), target.copy())
+        self.last_report = report
+        self._tally(report)
+        return new_pos[None], moved[None], static_hit[None], refused[None], ended
+
+    # ------------------------------------------------------------------ GridCore hooks
+    def _move(self, a: np.ndarray, waited: np.ndarray):
+        new_pos, moved, static_hit, refused, _ = self._result
+        return new_pos.astype(np.int64), moved, static_hit, refused
+
+    def _advance_clock(self) -> None:
+        self.t[:] = int(np.floor(self.data.time / self.step_time + _EPS))
+
+    def _out_of_steps(self) -> np.ndarray:
+        spent = (self.decisions >= self.config.max_steps) & ~self._active
+        return np.array([bool((spent | self.frozen[0]).all())])
+
+    def _observe(self):
+        # Cells from the poses at this moment, for every AGV (there is no referee to agree with).
+        seen = self.driver.believed_cells()
+        cells = np.where(seen >= 0, seen, self.pos[0])
+        occupant = self.occupant.reshape(1, -1)
+        occupant[:] = -1
+        occupant[0, cells] = np.arange(self.n_agvs)
+        return GridCore._observe(self, cells[None])
+
+    # ------------------------------------------------------------------ metrics
+    def move_durations(self, drove: bool = True) -> np.ndarray:
+        """Seconds of every move that ended this episode (``drove``: only the moves that drove)."""
+        return np.array([m.seconds for m in self.moves if m.drove or not drove])
+
+    def episode_metrics(self, envs=0) -> dict[str, np.ndarray]:
+        out = super().episode_metrics(envs)
+        for name, value in self.events.items():
+            out[name] = np.array([value.sum()])
+        out["decisions"] = np.array([float(self.decisions.sum())])
+        durations = self.move_durations()
+        out["move_time_mean"] = np.array([durations.mean() if len(durations) else np.nan])
+        out["move_time_max"] = np.array([durations.max() if len(durations) else np.nan])
+        return out

@@ -1,0 +1,82 @@
+"""Decentralised cell reservation: an AGV enters a cell only once it holds the cell's token.
+
+Fleet traffic managers keep AGVs apart by zones: each cell has one token, an AGV asks for the
+token of the cell its move enters and waits (holding its own cell) until it gets it, and it gives
+a token back once its footprint has left that cell. Two AGVs therefore never occupy one cell's
+footprint at once, whatever their timing; what it cannot prevent is two AGVs waiting for each
+other's cells (a deadlock, which the world detects and the policy has to resolve).
+
+:class:`ReservationTable` is array code over all AGVs: one ``holder`` array over cells. Requests
+in the same tick for one free cell go to the lowest AGV index (deterministic). The footprint is
+the circle that holds the chassis in any orientation (``AGVConfig.footprint_radius``), so a cell
+is released once that circle no longer overlaps the cell's square.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..layout import Layout
+from .frames import cell_to_xy
+
+
+class ReservationTable:
+    """Cell tokens of one warehouse.
+
+    Args:
+        layout: The warehouse.
+        n_agvs: Number of AGVs.
+        cell_size: Edge of a cell, metres.
+        footprint_radius: Radius of the circle around an AGV's centre that holds its chassis.
+    """
+
+    def __init__(self, layout: Layout, n_agvs: int, cell_size: float, footprint_radius: float):
+        self.n = n_agvs
+        self.holder = np.full(layout.n_cells, -1, dtype=np.int64)
+        """``[cells]`` the AGV holding each cell's token (-1: free)."""
+        self._centre = cell_to_xy(layout, np.arange(layout.n_cells), cell_size)  # [cells, 2]
+        self._half = 0.5 * cell_size
+        self._r2 = footprint_radius**2
+        self._agv = np.arange(n_agvs)
+
+    def reset(self, cells: np.ndarray) -> None:
+        """Every AGV holds the token of the cell it starts on, and nothing else."""
+        self.holder[:] = -1
+        self.holder[np.asarray(cells, dtype=np.int64)] = self._agv
+
+    def request(self, wanting: np.ndarray, cells: np.ndarray) -> np.ndarray:
+        """``[n]`` bool: the AGVs of mask ``wanting`` that now hold the token of their ``cells`` ``[n]``.
+
+        A free token goes to its lowest-index requester; a held one stays with its holder.
+        """
+        agv = np.flatnonzero(wanting)
+        granted = np.zeros(self.n, dtype=bool)
+        if not len(agv):
+            return granted
+        cell = np.asarray(cells, dtype=np.int64)[agv]
+        holder = self.holder[cell]
+        granted[agv[holder == agv]] = True
+        free = holder < 0
+        if free.any():
+            wanted, first = np.unique(cell[free], return_index=True)  # first: lowest index (agv sorted)
+            winners = agv[free][first]
+            self.holder[wanted] = winners
+            granted[winners] = True
+        return granted
+
+    def release(self, xy: np.ndarray, keep: np.ndarray) -> None:
+        """Give back every token whose cell the holder's footprint has left, except ``keep[holder]``.
+
+        Args:
+            xy: ``[n, 2]`` AGV centres, metres.
+            keep: ``[n]`` a cell each AGV keeps regardless (the target of its move).
+        """
+        cells = np.flatnonzero(self.holder >= 0)
+        agv = self.holder[cells]
+        d = np.maximum(np.abs(xy[agv] - self._centre[cells]) - self._half, 0.0)
+        left = (d * d).sum(axis=1) > self._r2
+        self.holder[cells[left & (cells != keep[agv])]] = -1
+
+    def held(self, agv: int) -> np.ndarray:
+        """Cells whose token AGV ``agv`` holds, ascending."""
+        return np.flatnonzero(self.holder == agv)
