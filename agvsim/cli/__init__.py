@@ -20,6 +20,7 @@ from ..tasks import TaskError
 from .args import HelpShown, UsageError, parse
 from .learning import bench_train, evaluate, experiment_paper, train
 from .planning import bench_plan, best, compare
+from .validation import validate
 from .video import bench_render, render
 from .world import bench_grid, bench_physics, layout_save, layout_show, rollout
 
@@ -32,6 +33,7 @@ COMMANDS: dict[str, dict[str, Callable] | Callable] = {
     "render": render,
     "best": best,
     "compare": compare,
+    "validate": validate,
     "bench": {
         "grid": bench_grid,
         "train": bench_train,

@@ -112,6 +112,7 @@ def render_physics_rollout(
     gif_scale: float = 0.5,
     gif_stride: int = 2,
     actor=None,
+    world=None,
 ) -> dict:
     """Run one seeded physics episode and write its video; returns what was written and how fast.
 
@@ -142,6 +143,8 @@ def render_physics_rollout(
         gif_scale, gif_stride: the GIF is the video downscaled by ``gif_scale`` keeping every
             ``gif_stride``-th frame (smaller files for READMEs).
         progress: show progress over env steps (see :mod:`agvsim.progress`).
+        world: a physics world built by the caller for ``layout`` and ``config`` (for example an
+            asynchronous one, or one with noise); ``physics`` is then ignored.
 
     Returns:
         ``frames``, ``seconds`` (wall time of everything), ``render_seconds`` (drawing and
@@ -171,7 +174,7 @@ def render_physics_rollout(
     # The last frame is due at (limit - 1) frame intervals of simulated time: stop there.
     sim_seconds = None if limit is None else (limit - 1) * speed / fps
     stop = Stop(steps=steps, tasks=tasks, sim_seconds=sim_seconds)
-    core = PhysicsCore(layout, config, physics)
+    core = PhysicsCore(layout, config, physics) if world is None else world
     stop.check(core)  # before any file is opened
     start = time.perf_counter()
     with contextlib.ExitStack() as stack:

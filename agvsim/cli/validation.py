@@ -1,0 +1,83 @@
+"""``agvsim validate``: a grid-trained policy (or a planner) on the fidelity ladder of physics worlds."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from .args import N_AGVS, UsageError, one_actor, positive
+from .output import print_json
+
+
+def validate(
+    checkpoint: Path | None = None,
+    policy: str | None = None,
+    episodes: int = 5,
+    seed: int = 0,
+    scenario: Path | None = None,
+    rungs: tuple[str, ...] = (),
+    layout: str = "paper",
+    n_agvs: int = N_AGVS,
+    name: str | None = None,
+    out_dir: Path = Path("renders/validate"),
+    workers: int = 2,
+    video: bool = True,
+    max_agv_contacts: float = 0.0,
+    max_shelf_contacts: float = 0.0,
+    max_deadlocks: float = 0.0,
+    completion_points: float = 2.0,
+    json: bool = False,
+) -> None:
+    """Validate an actor in the grid world and up the physics fidelity ladder; writes a report.
+
+    Every rung plays the same seeded episodes (and scenario) with the same actor: grid, lockstep
+    physics with the grid's referee, asynchronous physics with only each AGV's safety layer, plus
+    cell reservation, then sensor noise, actuator noise and latency, per-AGV variation. Writes
+    renders/validate/NAME/: report.md, report.json, move_durations.png and a side-by-side video.
+
+    Args:
+        checkpoint: A trained checkpoint (runs on its own layout and fleet).
+        policy: An actor name instead: shortest-path, pibt, prioritised, adg-prioritised, ...
+        episodes: Seeded episodes per rung (episode k is episode k of --seed in every rung).
+        seed: Seed of the task sets, the actor and the noise.
+        scenario: A disruption scenario file (training/scenarios/*.toml), replayed in every rung.
+        rungs: Rungs to run besides the grid world (default: all): lockstep async async-reserve
+            sensor-noise actuator-noise variation.
+        layout: Preset name or layout file (with --policy).
+        n_agvs: AGVs (with --policy).
+        name: Report folder name (default: the checkpoint's file name or the policy).
+        out_dir: Where report folders go.
+        workers: Rungs run at once in separate processes.
+        video: Also film one episode of the highest asynchronous rung, grid cells beside physics.
+        max_agv_contacts: Most AGV-AGV contact ticks per episode for a rung to transfer.
+        max_shelf_contacts: Most AGV-shelf contact ticks per episode for a rung to transfer.
+        max_deadlocks: Most deadlocks per episode for a rung to transfer.
+        completion_points: Most percentage points of completion a rung may lose against the grid.
+        json: Print the whole report as JSON instead of the markdown.
+    """
+    from ..validate import RUNGS, Thresholds, ValidateConfig, run_validation
+
+    positive(episodes=episodes, n_agvs=n_agvs, workers=workers)
+    if checkpoint is None and policy is None:
+        raise UsageError("validate needs --checkpoint F (a trained policy) or --policy NAME")
+    one_actor(policy, checkpoint, default=None)
+    cfg = ValidateConfig(
+        policy=policy,
+        checkpoint=None if checkpoint is None else str(checkpoint),
+        layout=layout,
+        n_agvs=n_agvs,
+        episodes=episodes,
+        seed=seed,
+        scenario=None if scenario is None else str(scenario),
+        rungs=tuple(rungs) or RUNGS,
+        name=name,
+        out_dir=str(out_dir),
+        workers=workers,
+        video=video,
+        thresholds=Thresholds(max_agv_contacts, max_shelf_contacts, max_deadlocks, completion_points),
+    )
+    report = run_validation(cfg)
+    if json:
+        print_json(report)
+        return
+    print(f"report in {report['out']}/\n")
+    print(Path(report["out"], "report.md").read_text(), end="")

@@ -1,0 +1,431 @@
+"""``agvsim validate``: does a grid-trained policy survive continuous dynamics?
+
+The same actor (a checkpoint, ``shortest-path`` or any planner), the same seeded task sets and
+the same disruption scenario run on a ladder of worlds, each rung on top of the last:
+
+1. ``grid``: the grid world, the reference every other rung is compared with;
+2. ``lockstep``: physics in macro-steps, every move refereed by the grid's conflict rule;
+3. ``async``: asynchronous execution, each AGV asking for its next move when its own move ends,
+   no referee, only each AGV's local safety layer (and the policy's masks);
+4. ``async-reserve``: the same plus decentralised cell reservation (a token per cell);
+5. ``sensor-noise``: plus rangefinder and pose noise;
+6. ``actuator-noise``: plus wheel-command noise and control latency;
+7. ``variation``: plus per-AGV mass, payload, friction and motor-limit spread.
+
+Every rung runs through the one episode runner (:func:`agvsim.episode.run_episodes`), so an
+actor is validated exactly as it is evaluated; rungs run in parallel processes. Per rung the
+report gives task completion, throughput (tasks per hour of simulated time), makespan, path
+length, waits, turns, delivery time (the grid's estimate beside the time measured), conflicts,
+contacts by kind, minimum clearance, safety stops, deadlocks, macro-step timeouts and the
+distribution of move durations, each with its difference from the grid world, and a verdict
+line against :class:`Thresholds`.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .atomic import write_atomic, write_text_atomic
+from .episode import Hook, clock, make_world, run_episodes, tasks_per_episode
+from .grid import GridConfig
+from .typed import check, setting
+
+RUNGS = ("grid", "lockstep", "async", "async-reserve", "sensor-noise", "actuator-noise", "variation")
+"""The fidelity ladder, lowest first (see the module docstring)."""
+NOISE_RUNGS = ("sensor-noise", "actuator-noise", "variation")
+"""Rungs that add :mod:`agvsim.physics.fidelity` noise on top of ``async-reserve``."""
+
+
+@dataclass(frozen=True)
+class Thresholds:
+    """When a rung counts as a transfer (the defaults: what a deployment review would ask)."""
+
+    agv_contacts: float = setting(0.0, ge=0)
+    """Most AGV-AGV contact ticks per episode."""
+    static_contacts: float = setting(0.0, ge=0)
+    """Most AGV-shelf (and other static) contact ticks per episode."""
+    deadlocks: float = setting(0.0, ge=0)
+    """Most deadlocks per episode."""
+    completion_points: float = setting(2.0, ge=0)
+    """Most percentage points of task completion the rung may lose against the grid world."""
+
+    def __post_init__(self):
+        check(self)
+
+
+# ---------------------------------------------------------------------- measuring
+class Timeline(Hook):
+    """Times the episode in the world's own clock: simulated seconds in physics, the grid's
+    estimate (steps x step time) in the grid world. Records, per episode, the makespan (the time
+    of the last delivery), the episode's length and, in asynchronous physics, the duration of
+    every move that drove."""
+
+    def __init__(self):
+        self.episodes: dict[int, dict] = {}
+
+    def _now(self, world) -> np.ndarray:
+        t = clock(world)
+        return t if t is not None else world.t.astype(np.float64) * world.step_time
+
+    def on_reset(self, world, episodes) -> None:
+        self._done = world.queue.done.copy()
+        self._last = np.full(world.n_envs, np.nan)
+
+    def on_step(self, world, actions, result, running) -> None:
+        delivered = (world.queue.done > self._done) & running
+        self._last = np.where(delivered, self._now(world), self._last)
+        self._done = world.queue.done.copy()
+
+    def on_end(self, world, env, episode, metrics) -> None:
+        moves = getattr(world, "move_durations", None)
+        self.episodes[episode] = {
+            "makespan_s": float(self._last[env]),
+            "episode_s": float(self._now(world)[env]),
+            "move_durations": [] if moves is None else [float(m) for m in moves()],
+        }
+
+
+def build_world(rung: str, layout, config: GridConfig, episodes: int, seed: int, physics=None):
+    """The world of ``rung`` (grid: ``episodes`` envs at once; physics: one env)."""
+    if rung not in RUNGS:
+        raise ValueError(f"unknown rung {rung!r}: expected one of {', '.join(RUNGS)}")
+    if rung == "grid":
+        return make_world("grid", layout, config, episodes)
+    from .physics.config import PhysicsConfig
+
+    physics = physics or PhysicsConfig()
+    if rung == "lockstep":
+        return make_world("physics", layout, config, physics=physics)
+    if rung in NOISE_RUNGS:
+        from dataclasses import replace
+
+        from .physics.fidelity import RUNGS as FIDELITY
+
+        physics = replace(physics, fidelity=replace(FIDELITY[rung], seed=seed))
+    execution = "async" if rung == "async" else "async-reserve"
+    return make_world("physics", layout, config, physics=physics, execution=execution)
+
+
+def rung_job(job: dict) -> dict:
+    """Play the episodes of one rung; top level so that process pools can pickle it."""
+    from .actors import resolve_actor
+    from .layout import resolve_layout
+
+    config = job["config"]
+    act, layout, config = resolve_actor(
+        job["policy"], job["checkpoint"], resolve_layout(job["layout"]), config
+    )
+    world = build_world(job["rung"], layout, config, job["episodes"], job["seed"])
+    timeline = Timeline()
+    hooks: list[Hook] = [timeline]
+    scenario = None
+    if job["scenario"] is not None:
+        from .scenarios import ScenarioHook
+
+        scenario = ScenarioHook(job["scenario"])
+        hooks.append(scenario)
+    metrics = run_episodes(world, act, job["episodes"], seed=job["seed"], hooks=hooks).metrics
+    episodes = []
+    for k, m in enumerate(metrics):
+        row = dict(m)
+        row.update(timeline.episodes[k])
+        if scenario is not None:
+            row["scenario"] = scenario.reports[k]
+        episodes.append(row)
+    durations = [d for e in episodes for d in e.pop("move_durations")]
+    return {
+        "rung": job["rung"],
+        "tasks": tasks_per_episode(world),
+        "episodes": episodes,
+        "move_durations": durations,
+    }
+
+
+# ---------------------------------------------------------------------- summarising
+SUMMARY = (
+    ("completion", "task completion (%)", ".1f"),
+    ("throughput", "throughput (tasks/hour)", ".0f"),
+    ("makespan_s", "makespan (s)", ".1f"),
+    ("path_length", "path length (m)", ".1f"),
+    ("waits", "waits", ".1f"),
+    ("turns", "turns", ".1f"),
+    ("delivery_time", "delivery time, grid estimate (s)", ".1f"),
+    ("delivery_time_measured", "delivery time, measured (s)", ".1f"),
+    ("conflicts", "conflicts", ".1f"),
+    ("contacts_agv", "AGV-AGV contact ticks", ".1f"),
+    ("contacts_static", "AGV-shelf/static contact ticks", ".1f"),
+    ("min_clearance", "minimum clearance (m)", ".3f"),
+    ("safety_stops", "safety stops", ".1f"),
+    ("reservation_waits", "reservation waits", ".1f"),
+    ("deadlocks", "deadlocks", ".2f"),
+    ("timeouts", "macro-step timeouts", ".1f"),
+    ("move_s_median", "move duration, median (s)", ".2f"),
+    ("move_s_p95", "move duration, 95th percentile (s)", ".2f"),
+    ("tasks_lost", "scenario: tasks lost (all episodes)", ".0f"),
+    ("tasks_reassigned", "scenario: tasks reassigned", ".1f"),
+    ("recovery_steps", "scenario: steps to recover throughput", ".1f"),
+    ("not_recovered", "scenario: disruptions never recovered from", ".0f"),
+)
+"""Report rows: key, label, format."""
+
+
+def summarise(result: dict) -> dict[str, float]:
+    """Means over a rung's episodes of every :data:`SUMMARY` row (NaN where the world has no such figure)."""
+    eps = result["episodes"]
+
+    def mean(key) -> float:
+        values = [e[key] for e in eps if key in e and e[key] == e[key]]
+        return float(np.mean(values)) if values else math.nan
+
+    static = [k for k in (eps[0] if eps else {}) if k.startswith("contacts_") and k != "contacts_agv"]
+    out = {
+        "completion": 100.0 * mean("tasks_done") / max(result["tasks"], 1),
+        "throughput": float(
+            np.mean([3600.0 * e["tasks_done"] / e["episode_s"] for e in eps if e["episode_s"] > 0])
+        )
+        if eps
+        else math.nan,
+        "makespan_s": mean("makespan_s"),
+        "contacts_static": float(np.mean([sum(e[k] for k in static) for e in eps])) if static else math.nan,
+    }
+    for key in ("path_length", "waits", "turns", "delivery_time", "delivery_time_measured", "conflicts"):
+        out[key] = mean(key)
+    for key in (
+        "contacts_agv",
+        "min_clearance",
+        "safety_stops",
+        "reservation_waits",
+        "deadlocks",
+        "timeouts",
+    ):
+        out[key] = mean(key)
+    reports = [e["scenario"] for e in eps if "scenario" in e]
+    recoveries = [r["recovery_steps"] for rep in reports for r in rep["recovery"]]
+    out["tasks_lost"] = float(sum(rep["tasks_lost"] for rep in reports)) if reports else math.nan
+    out["tasks_reassigned"] = (
+        float(np.mean([rep["tasks_reassigned"] for rep in reports])) if reports else math.nan
+    )
+    done = [r for r in recoveries if r is not None]
+    out["recovery_steps"] = float(np.mean(done)) if done else math.nan
+    out["not_recovered"] = float(len(recoveries) - len(done)) if reports else math.nan
+    moves = result["move_durations"]
+    out["move_s_median"] = float(np.median(moves)) if moves else math.nan
+    out["move_s_p95"] = float(np.percentile(moves, 95)) if moves else math.nan
+    return out
+
+
+def verdict(summary: dict[str, float], grid: dict[str, float], thresholds: Thresholds) -> tuple[bool, str]:
+    """``(transfers, why)`` of one rung against the grid world's summary."""
+    fails = []
+    if summary["contacts_agv"] > thresholds.agv_contacts:
+        fails.append(f"{summary['contacts_agv']:.1f} AGV-AGV contact ticks")
+    if summary["contacts_static"] > thresholds.static_contacts:
+        fails.append(f"{summary['contacts_static']:.1f} AGV-shelf contact ticks")
+    if summary["deadlocks"] > thresholds.deadlocks:
+        fails.append(f"{summary['deadlocks']:.2f} deadlocks")
+    if summary["tasks_lost"] > 0:
+        fails.append(f"{summary['tasks_lost']:.0f} tasks lost")
+    lost = grid["completion"] - summary["completion"]
+    if lost > thresholds.completion_points:
+        fails.append(f"completion {lost:.1f} points below the grid")
+    return (not fails, "transfers" if not fails else "fails: " + ", ".join(fails))
+
+
+# ---------------------------------------------------------------------- the command
+@dataclass(frozen=True)
+class ValidateConfig:
+    """One validation: an actor, its task sets, the rungs and where the report goes."""
+
+    policy: str | None = None
+    checkpoint: str | None = None
+    layout: str = "paper"
+    n_agvs: int = setting(5, ge=1)
+    episodes: int = setting(5, ge=1)
+    seed: int = setting(0, ge=0)
+    scenario: str | None = None
+    rungs: tuple[str, ...] = RUNGS
+    name: str | None = None
+    out_dir: str = "renders/validate"
+    workers: int = setting(2, ge=1)
+    video: bool = True
+    video_rung: str = "async-reserve"
+    thresholds: Thresholds = field(default_factory=Thresholds)
+
+
+def run_validation(cfg: ValidateConfig) -> dict:
+    """Play every rung, summarise, judge and write the report; returns everything in the JSON."""
+    from .actors import resolve_actor
+    from .rl.executors import make_executor
+
+    for rung in cfg.rungs:
+        if rung not in RUNGS:
+            raise ValueError(f"--rungs: unknown rung {rung!r}: expected some of {', '.join(RUNGS)}")
+    if cfg.scenario is not None:
+        from .scenarios import load
+
+        load(cfg.scenario)  # a bad file fails here, before any process starts
+    rungs = ("grid", *[r for r in RUNGS if r in cfg.rungs and r != "grid"])
+    _, layout, config = resolve_actor(
+        cfg.policy,
+        cfg.checkpoint,
+        None if cfg.checkpoint else cfg.layout,
+        None if cfg.checkpoint else GridConfig(n_agvs=cfg.n_agvs),
+    )
+    name = cfg.name or (Path(cfg.checkpoint).stem if cfg.checkpoint else cfg.policy or "random")
+    jobs = [
+        {
+            "rung": rung,
+            "policy": cfg.policy,
+            "checkpoint": cfg.checkpoint,
+            "layout": layout if cfg.checkpoint else cfg.layout,
+            "config": config,
+            "episodes": cfg.episodes,
+            "seed": cfg.seed,
+            "scenario": cfg.scenario,
+        }
+        for rung in rungs
+    ]
+    results = make_executor("local", cfg.workers).map(rung_job, jobs)
+    summaries = {r["rung"]: summarise(r) for r in results}
+    grid = summaries["grid"]
+    verdicts = {rung: verdict(s, grid, cfg.thresholds) for rung, s in summaries.items() if rung != "grid"}
+    report = {
+        "actor": cfg.checkpoint or cfg.policy,
+        "layout": layout.name,
+        "n_agvs": config.n_agvs,
+        "episodes": cfg.episodes,
+        "seed": cfg.seed,
+        "scenario": cfg.scenario,
+        "thresholds": asdict(cfg.thresholds),
+        "rungs": {
+            r["rung"]: {
+                "summary": summaries[r["rung"]],
+                "difference": {k: summaries[r["rung"]][k] - grid[k] for k in grid},
+                "verdict": verdicts.get(r["rung"], (True, "reference"))[1],
+                "transfers": verdicts.get(r["rung"], (True, ""))[0],
+                "episodes": r["episodes"],
+                "move_durations": r["move_durations"],
+            }
+            for r in results
+        },
+    }
+    out = Path(cfg.out_dir) / name
+    out.mkdir(parents=True, exist_ok=True)
+    _plot(report, out / "move_durations.png")
+    if cfg.video and len(rungs) > 1:
+        report["video"] = film(cfg, layout, config, _filmed_rung(cfg, rungs), out / "episode.mp4")
+    write_text_atomic(
+        out / "report.json", json.dumps(report, indent=1, sort_keys=True, default=_plain) + "\n"
+    )
+    write_text_atomic(out / "report.md", markdown(report))
+    report["out"] = str(out)
+    return report
+
+
+def _filmed_rung(cfg: ValidateConfig, rungs: Sequence[str]) -> str:
+    """``cfg.video_rung`` when it was run, else the highest rung that was."""
+    return cfg.video_rung if cfg.video_rung in rungs else rungs[-1]
+
+
+def film(cfg: ValidateConfig, layout, config: GridConfig, rung: str, path: Path) -> dict:
+    """Film episode 0 of ``rung``: the grid raster of the world's cells beside the physics, as the
+    actor drives it (the same seed as the report, so the same start cells, tasks and noise)."""
+    from .render.physics_rollout import render_physics_rollout
+
+    world = build_world(rung, layout, config, 1, cfg.seed)
+    done = render_physics_rollout(
+        layout,
+        config,
+        policy=cfg.policy,
+        checkpoint=cfg.checkpoint,
+        seed=cfg.seed,
+        out=path,
+        fps=10,
+        width=480,
+        height=368,
+        side_by_side=True,
+        speed=8.0,
+        progress=False,
+        world=world,
+    )
+    return {"rung": rung, "path": path.name, "frames": done["frames"], "sim_time": done["sim_time"]}
+
+
+def _plain(value):
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(f"cannot write {type(value).__name__} as JSON")
+
+
+def markdown(report: dict) -> str:
+    """The report as markdown: the table (rows: figures; columns: rungs, with the difference from
+    the grid world) and a verdict line per rung."""
+    rungs = list(report["rungs"])
+    lines = [
+        f"# Validation of {report['actor']}",
+        "",
+        f"{report['episodes']} seeded episodes (seed {report['seed']}), {report['n_agvs']} AGVs, layout "
+        f"'{report['layout']}'"
+        + (f", scenario `{report['scenario']}`" if report["scenario"] else "")
+        + ". Each physics rung adds to the one before; brackets: difference from the grid world.",
+        "",
+        "| figure | " + " | ".join(rungs) + " |",
+        "|---|" + "---|" * len(rungs),
+    ]
+    for key, label, fmt in SUMMARY:
+        if all(
+            report["rungs"][rung]["summary"][key] != report["rungs"][rung]["summary"][key] for rung in rungs
+        ):
+            continue  # no world here measures it (scenario rows without a scenario)
+        cells = []
+        for rung in rungs:
+            value = report["rungs"][rung]["summary"][key]
+            diff = report["rungs"][rung]["difference"][key]
+            text = "—" if value != value else format(value, fmt)
+            if rung != "grid" and value == value and diff == diff:
+                text += f" ({diff:+{fmt}})"
+            cells.append(text)
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    lines += ["", "## Verdicts", ""]
+    lines += [f"- **{rung}**: {report['rungs'][rung]['verdict']}" for rung in rungs if rung != "grid"]
+    lines += ["", "![move durations](move_durations.png)", ""]
+    if "video" in report:
+        v = report["video"]
+        lines += [
+            f"Video: [{v['path']}]({v['path']}), episode 0 of the {v['rung']} rung, grid cells beside physics.",
+            "",
+        ]
+    return "\n".join(lines)
+
+
+def _plot(report: dict, path: Path) -> None:
+    import io
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    for rung, data in report["rungs"].items():
+        if data["move_durations"]:
+            ax.hist(data["move_durations"], bins=40, histtype="step", label=rung, linewidth=1.2)
+    ax.set_xlabel("move duration (simulated s)")
+    ax.set_ylabel("moves")
+    ax.set_title("How long one grid move takes in each asynchronous rung")
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=100)
+    plt.close(fig)
+    write_atomic(path, lambda f: f.write(buffer.getvalue()))
+
+
+__all__: Sequence[str] = ("RUNGS", "Thresholds", "Timeline", "ValidateConfig", "run_validation")
