@@ -103,6 +103,19 @@ METRICS: dict[str, Metric] = {
         Metric("energy", "energy (J)", ".0f", doc="physics: wheel torque times speed, integrated"),
         Metric("timeouts", "macro-step timeouts", ".0f", doc="physics: moves that did not settle in time"),
         Metric("min_clearance", "min clearance (m)", ".3f", doc="physics: least gap between two AGVs"),
+        Metric(
+            "delivery_time_measured",
+            "measured delivery time (s)",
+            doc="physics: mean simulated seconds from assignment to drop-off",
+        ),
+        Metric("deadlocks", "deadlocks", ".0f", doc="async physics: AGVs on duty that stood still too long"),
+        Metric("safety_stops", "safety stops", ".0f", doc="async physics: stops by an AGV's safety layer"),
+        Metric("reservation_waits", "reservation waits", ".0f", doc="async physics: waits for a cell token"),
+        Metric("decisions", "decisions", ".0f", doc="async physics: moves asked of the actor, fleet total"),
+        Metric(
+            "move_time_mean", "mean move time (s)", ".2f", doc="async physics: simulated seconds per move"
+        ),
+        Metric("move_time_max", "longest move (s)", ".2f", doc="async physics: the slowest move"),
         *(
             Metric(
                 f"contacts_{kind}", f"contacts with {kind}s" if kind != "agv" else "AGV-AGV contacts", ".0f"

@@ -373,12 +373,20 @@ def test_rollout_and_evaluate_take_a_policy_or_a_checkpoint(tiny_checkpoint, cap
 
 # ---------------------------------------------------------------------- metric names
 def test_every_reported_metric_has_one_registered_name_label_and_format():
+    from agvsim.physics.asynchronous import ASYNC_METRICS
     from agvsim.physics.world import PHYSICAL_METRICS
     from agvsim.rl.train import CSV_FIELDS
 
     cfg = GridConfig(n_agvs=2, max_steps=3)
     reported = run_episodes(make_world("grid", SMALL, cfg, 1), make_actor("random", SMALL, cfg)).metrics[0]
-    for name in [*reported, *PHYSICAL_METRICS, *ROLLOUT_METRICS, *ROUTE_METRICS, *TRAINING_CSV]:
+    for name in [
+        *reported,
+        *PHYSICAL_METRICS,
+        *ASYNC_METRICS,
+        *ROLLOUT_METRICS,
+        *ROUTE_METRICS,
+        *TRAINING_CSV,
+    ]:
         assert name in METRICS, name
     assert CSV_FIELDS[3:] == TRAINING_CSV
     assert len({m.label for m in METRICS.values()}) == len(METRICS)
