@@ -39,7 +39,7 @@ from .atomic import write_atomic, write_text_atomic
 from .episode import Hook, make_world, run_episodes
 from .grid import GridConfig
 from .grid.lifecycle import LEG1
-from .layout import Layout, WarehouseConfig, resolve_layout
+from .layout import Layout, resolve_layout
 from .metrics import METRICS, Metric
 from .planners import lower_bound
 
@@ -84,15 +84,6 @@ COLUMNS = (*EPISODE_COLUMNS, *LIFELONG_COLUMNS)
 def compare_metric(name: str) -> Metric:
     """The metric ``name`` from the project's registry, else from :data:`COMPARE_METRICS`."""
     return METRICS.get(name) or COMPARE_METRICS.get(name) or Metric(name, name.replace("_", " "))
-
-
-def compare_layout(name: str | Layout) -> Layout:
-    """A layout by name: :data:`LARGE`, or a preset or file as ``--layout`` takes everywhere."""
-    if isinstance(name, Layout):
-        return name
-    if name == LARGE:
-        return Layout.from_config(WarehouseConfig(name=LARGE, group_rows=10, group_cols=10))
-    return resolve_layout(name)
 
 
 @dataclass(frozen=True)
@@ -256,7 +247,7 @@ def run_compare(
     log = log or (lambda line: None)
     plan: dict[tuple[str, int], tuple[Layout, GridConfig, list[ActorSpec]]] = {}
     for name in cfg.layouts:
-        layout = compare_layout(name)
+        layout = resolve_layout(name)
         for n in cfg.fleets:
             specs = [_planner(p) for p in cfg.planners if p != "cbs" or n <= cfg.cbs_max_agvs]
             plan[(layout.name, n)] = (layout, GridConfig(n_agvs=n, max_steps=cfg.max_steps), specs)
@@ -280,7 +271,7 @@ def run_compare(
             cases.append(case)
             log(f"compare {lay_name} {n} AGVs {name}: {time.perf_counter() - begin:.1f} s")
     sweep = []
-    layout = compare_layout(cfg.sweep_layout)
+    layout = resolve_layout(cfg.sweep_layout)
     for n in cfg.sweep_fleets:
         for name in cfg.sweep_planners:
             if (

@@ -152,8 +152,10 @@ PRESETS: dict[str, WarehouseConfig] = {
         pillars=((4, 5), (10, 13)),
         conveyors=(Rect(14, 7, 1, 5),),
     ),
+    "warehouse-10x10": WarehouseConfig(name="warehouse-10x10", group_rows=10, group_cols=10),
 }
-"""Built-in warehouses: the paper's, its one-way variant, a small one and a depot with extras."""
+"""Built-in warehouses: the paper's, its one-way variant, a small one, a depot with extras and a
+larger one (10 x 10 groups of 2 x 3 shelves, 31 x 41 cells, 600 shelves) for fleets of 20 and more."""
 
 
 def preset(name: str) -> WarehouseConfig:
