@@ -312,8 +312,25 @@ def group_table(results: list[dict]) -> str:
     return "\n".join(md) + "\n"
 
 
+CLEAR_MARGIN = 0.05
+"""Relative difference below which the report calls two methods level rather than one ahead:
+with 15 runs per method, smaller gaps are well inside the spread between runs."""
+
+
+def _compare(ours: float, theirs: float, lower_is_better: bool = False) -> str:
+    """``holds`` / ``does not hold`` / ``no clear difference`` for "ours is better than theirs"."""
+    gap = (theirs - ours if lower_is_better else ours - theirs) / max(abs(theirs), 1e-9)
+    return (
+        "holds" if gap > CLEAR_MARGIN else "does not hold" if gap < -CLEAR_MARGIN else "no clear difference"
+    )
+
+
 def verdict(results: list[dict]) -> str:
-    """The paper's two claims, PPO-LSTM against plain PPO, per fleet, in numbers (markdown bullets)."""
+    """The paper's two claims, PPO-LSTM against plain PPO, per fleet, in numbers (markdown bullets).
+
+    A claim holds when PPO-LSTM is ahead by more than :data:`CLEAR_MARGIN` on every figure it is
+    judged by (rewards: the last-50-episode mean and the greedy final policy; convergence: runs
+    converged, then the mean episode of convergence)."""
     lines = []
     for n in sorted({_key(r)[0] for r in results}):
         cell = {m: [r for r in results if _key(r)[:2] == (n, m)] for m in ("lstm", "mlp")}
@@ -321,30 +338,27 @@ def verdict(results: list[dict]) -> str:
             continue
         final = {m: np.mean([_final(r) for r in rs]) for m, rs in cell.items()}
         greedy = {m: np.mean([r["greedy"]["reward"] for r in rs]) for m, rs in cell.items()}
-        conv = {m: _converged(rs) for m, rs in cell.items()}
-        higher = final["lstm"] > final["mlp"] and greedy["lstm"] > greedy["mlp"]
+        words = {_compare(final["lstm"], final["mlp"]), _compare(greedy["lstm"], greedy["mlp"])}
+        word = words.pop() if len(words) == 1 else "mixed"
         lines.append(
-            f"- **{n} AGVs, claim 1 (PPO-LSTM gets higher rewards): "
-            f"{'holds' if higher else 'does not hold' if final['lstm'] <= final['mlp'] and greedy['lstm'] <= greedy['mlp'] else 'mixed'}.** "
+            f"- **{n} AGVs, claim 1 (PPO-LSTM gets higher rewards): {word}.** "
             f"Last-50-episode mean {final['lstm']:.1f} against {final['mlp']:.1f} for plain PPO; "
             f"greedy final policy {greedy['lstm']:.1f} against {greedy['mlp']:.1f} (runs: "
             f"{_span([_final(r) for r in cell['lstm']])} against {_span([_final(r) for r in cell['mlp']])})."
         )
+        conv = {m: _converged(rs) for m, rs in cell.items()}
         rate = {m: f"{len(conv[m])}/{len(cell[m])}" for m in cell}
-        if conv["lstm"] and conv["mlp"]:
-            faster = np.mean(conv["lstm"]) < np.mean(conv["mlp"]) and len(conv["lstm"]) >= len(conv["mlp"])
-            slower = np.mean(conv["lstm"]) > np.mean(conv["mlp"]) and len(conv["lstm"]) <= len(conv["mlp"])
-            word = "holds" if faster else "does not hold" if slower else "mixed"
-            detail = f"episode {np.mean(conv['lstm']):.0f} against {np.mean(conv['mlp']):.0f} (mean over converged runs)"
+        if len(conv["lstm"]) != len(conv["mlp"]):
+            word = "holds" if len(conv["lstm"]) > len(conv["mlp"]) else "does not hold"
+        elif conv["lstm"]:
+            word = _compare(np.mean(conv["lstm"]), np.mean(conv["mlp"]), lower_is_better=True)
         else:
-            word = (
-                "holds"
-                if conv["lstm"] and not conv["mlp"]
-                else "does not hold"
-                if conv["mlp"]
-                else "untested"
-            )
-            detail = "no run of one method converged"
+            word = "untested"
+        detail = (
+            f"episode {np.mean(conv['lstm']):.0f} against {np.mean(conv['mlp']):.0f} (mean over converged runs)"
+            if conv["lstm"] and conv["mlp"]
+            else "no run of one method converged"
+        )
         wall = {m: np.mean([r["summary"]["wall_s"] for r in rs]) for m, rs in cell.items()}
         lines.append(
             f"- **{n} AGVs, claim 2 (PPO-LSTM converges in fewer steps): {word}.** Converged "
