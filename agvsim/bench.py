@@ -8,7 +8,8 @@ of whole seeded episodes, no auto-reset, stop checks and hooks every step) does 
 draws the moves from one generator for the whole batch, where the ``random`` actor draws each
 env's from its own (a Python loop over envs, about 0.8 µs per env and step: a fifth of a
 256 x 10 step). The world's own draws follow the seed rule here too.
-``train``: agent-steps per second of the whole training loop (rollout plus PPO update).
+``train``: agent-steps per second of the whole training loop (rollout plus PPO update);
+``train --profile`` (:func:`profile_train`): where an iteration's CPU time goes.
 """
 
 from __future__ import annotations
@@ -123,4 +124,126 @@ def bench_train(
                     "s_per_iteration": elapsed / iterations,
                 }
             )
+    return rows
+
+
+def _profile_parts():
+    """``(phase, part, owner, attribute)`` of what :func:`profile_train` times, in report order.
+
+    A phase's own time less its parts is reported as its ``other`` (Python bookkeeping, tensor
+    indexing, array copies).
+    """
+    import torch
+
+    from .grid import GridCore
+    from .rl import ppo, train
+    from .rl.networks import ActorCritic
+    from .rl.window import ObservationWindow
+
+    return (
+        ("rollout", None, train, "collect"),
+        ("rollout", "world reset", GridCore, "reset"),
+        ("rollout", "world step", GridCore, "step"),
+        ("rollout", "window", ObservationWindow, "push"),
+        ("rollout", "window", ObservationWindow, "current"),
+        ("rollout", "policy forward", ActorCritic, "forward"),
+        ("rollout", "action sampling", ppo, "sample_actions"),
+        ("update", None, train, "update"),
+        ("update", "advantages (GAE)", ppo, "advantages"),
+        ("update", "forward (episodes)", ActorCritic, "evaluate_episodes"),
+        ("update", "loss", ppo, "ppo_loss"),
+        ("update", "backward", torch.Tensor, "backward"),
+        ("update", "gradient clip", torch.nn.utils, "clip_grad_norm_"),
+        ("update", "optimiser step", torch.optim.Adam, "step"),
+        ("update", "optimiser step", torch.optim.Optimizer, "zero_grad"),
+        ("logging", None, train.Trainer, "_log"),
+        ("logging", None, train.Trainer, "save"),
+    )
+
+
+def profile_train(
+    n_agvs: int = 10,
+    iterations: int = 4,
+    n_envs: int = 8,
+    method: str = "lstm",
+    torch_threads: int = 1,
+    epochs: int | None = None,
+    clock=time.process_time,
+) -> list[dict]:
+    """Where a training iteration's time goes: seconds per iteration of each part, after one warm-up.
+
+    Each timed function is wrapped (for the duration of the call only) in a counter of
+    ``clock``; the loop is the training loop's own (rollout, update, the per-iteration log, a
+    checkpoint every ``checkpoint_every`` iterations). The default clock is this process's CPU
+    time, not wall time: on a machine shared with other work, wall time also counts the waits for
+    a core, which move from run to run, while the CPU time is what a change to the code changes.
+    Rows: ``phase``, ``part``, ``s_per_iteration``, ``share`` (of the whole iteration); the last
+    row is the total.
+    """
+    import tempfile
+    from contextlib import ExitStack
+    from dataclasses import replace
+    from unittest import mock
+
+    from .rl import PPOConfig, TrainConfig, Trainer
+    from .rl.train import _tensorboard
+
+    parts = _profile_parts()
+    spent: dict[tuple[str, str | None], float] = {(p, k): 0.0 for p, k, _, _ in parts}
+
+    def timed(key, fn):
+        def wrapper(*args, **kwargs):
+            start = clock()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                spent[key] += clock() - start
+
+        return wrapper
+
+    ppo = PPOConfig() if epochs is None else replace(PPOConfig(), epochs=epochs)
+    with tempfile.TemporaryDirectory() as tmp:
+        cfg = TrainConfig(
+            name="profile",
+            method=method,
+            n_envs=n_envs,
+            runs_dir=tmp,
+            torch_threads=torch_threads,
+            grid=GridConfig(n_agvs=n_agvs),
+            ppo=ppo,
+        )
+        trainer = Trainer(cfg)
+        trainer.run_dir.mkdir(parents=True, exist_ok=True)
+        writer = _tensorboard(trainer.run_dir / "tb")
+
+        def one_iteration():
+            trainer._log(writer, trainer.iterate())
+            if trainer.iteration % cfg.checkpoint_every == 0:
+                trainer.save()
+
+        one_iteration()  # warm-up
+        with ExitStack() as stack:
+            for phase, part, owner, attr in parts:
+                stack.enter_context(
+                    mock.patch.object(owner, attr, timed((phase, part), getattr(owner, attr)))
+                )
+            start = clock()
+            for _ in range(iterations):
+                one_iteration()
+            total = clock() - start
+        writer.close()
+        trainer.close()
+    rows = []
+    for phase in dict.fromkeys(p for p, _, _, _ in parts):
+        inner = [(k, s) for (p, k), s in spent.items() if p == phase and k is not None]
+        rows += [{"phase": phase, "part": k, "seconds": s} for k, s in inner]
+        rows.append(
+            {"phase": phase, "part": "other", "seconds": spent[(phase, None)] - sum(s for _, s in inner)}
+        )
+    phases = sum(spent[(p, None)] for p in dict.fromkeys(p for p, _, _, _ in parts))
+    rows.append({"phase": "loop", "part": "other", "seconds": total - phases})
+    rows.append({"phase": "total", "part": "", "seconds": total})
+    for row in rows:
+        row["s_per_iteration"] = row.pop("seconds") / iterations
+        row["share"] = row["s_per_iteration"] * iterations / total
     return rows

@@ -144,6 +144,7 @@ def bench_train(
     method: Literal["lstm", "mlp"] = "lstm",
     torch_threads: int = 1,
     epochs: int | None = None,
+    profile: bool = False,
     json: bool = False,
 ) -> None:
     """Agent-steps per second of the whole training loop (rollout plus PPO update).
@@ -155,11 +156,25 @@ def bench_train(
         method: lstm (the paper's) or mlp.
         torch_threads: Threads for torch.
         epochs: PPO epochs per iteration (default: the PPOConfig default).
+        profile: Instead, where an iteration's CPU time goes (world step, forward, backward, optimiser, ...).
         json: Print JSON (with the machine) instead of a table.
     """
     from ..bench import bench_train as run
+    from ..bench import profile_train
 
     positive(n_agvs=n_agvs, iterations=iterations, n_envs=n_envs, torch_threads=torch_threads, epochs=epochs)
+    if profile:
+        for n in n_agvs:
+            rows = profile_train(n, iterations, n_envs, method, torch_threads, epochs)
+            columns = {
+                "phase": lambda r: r["phase"],
+                "part": lambda r: r["part"],
+                "CPU ms/iteration": lambda r: f"{r['s_per_iteration'] * 1000:.1f}",
+                "share": lambda r: f"{r['share']:.1%}",
+            }
+            title = f"agvsim bench train --profile ({method}, {n} AGVs, {n_envs} envs, CPU time)"
+            print_bench("train-profile", title, [{"n_agvs": n, **r} for r in rows], columns, json)
+        return
     rows = run(n_agvs, iterations, n_envs, method, torch_threads, epochs)
     columns = {
         "n_agvs": lambda r: str(r["n_agvs"]),

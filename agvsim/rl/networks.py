@@ -24,6 +24,7 @@ the same weights compute.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import torch
 from torch import nn
@@ -89,6 +90,41 @@ class BlockLinear(nn.Module):
         return torch.baddbmm(self.bias, x, self.weight * self.mask)
 
 
+class EpisodeWindows(torch.autograd.Function):
+    """Per-step values ``[G, B, T, k]`` of whole episodes -> the windows' slots, ``window`` tensors
+    ``[G, B * T, k]``: slot ``j`` of the window of step ``t`` holds step ``max(t - window + 1 + j, 0)``
+    (the padding rule of :class:`~agvsim.rl.window.ObservationWindow`).
+
+    It computes exactly what gathering ``x[:, :, idx]`` into ``[G, B, T, window, k]`` and taking
+    its slots computes, forward and backward, bit for bit, but faster: each slot is one copy of
+    a slice of the front-padded steps (no gather, and the LSTM reads contiguous slots), and the
+    backward adds the slots' gradients into each step with a few shifted slice additions instead
+    of a stack and a scattered accumulation. The additions run in the order the scatter runs them
+    (by step ``t``, then by slot ``j``, starting from zero): a float sum in another order could
+    differ in the last bit, and training results must not change.
+    """
+
+    @staticmethod
+    def forward(ctx, x: torch.Tensor, window: int) -> tuple[torch.Tensor, ...]:
+        ctx.window, ctx.shape = window, x.shape
+        g, b, t, k = x.shape
+        padded = torch.cat([x[:, :, :1].expand(g, b, window - 1, k), x], dim=2)
+        return tuple(padded[:, :, j : j + t].reshape(g, b * t, k) for j in range(window))
+
+    @staticmethod
+    def backward(ctx, *grads: torch.Tensor) -> tuple[torch.Tensor, None]:
+        w, (g, b, t, k) = ctx.window, ctx.shape
+        slots = [grad.reshape(g, b, t, k) for grad in grads]  # unused slots arrive as zeros
+        out = slots[0].new_zeros(g, b, t, k)
+        first = out[:, :, 0]  # every slot that reads step 0, padding included, in scatter order
+        for step in range(min(w, t)):
+            for j in range(w - step):
+                first += slots[j][:, :, step]
+        for j in range(min(w, t - 1)):  # step s >= 1 is slot w-1-j of the window of step s+j
+            out[:, :, 1 : t - j] += slots[w - 1 - j][:, :, 1 + j :]
+        return out, None
+
+
 class GroupLSTM(nn.Module):
     """A single-layer LSTM per group over a short sequence; returns the last hidden state.
 
@@ -114,14 +150,17 @@ class GroupLSTM(nn.Module):
         out = torch.baddbmm(self.bias, x.reshape(g, -1, n_in), self.w_in)
         return out.reshape(*x.shape[:-1], -1)
 
-    def recur(self, x_gates: torch.Tensor) -> torch.Tensor:
-        """Input gates ``[G, B, T, 4 * hidden]`` -> last hidden state ``[G, B, hidden]``."""
-        g, b = x_gates.shape[:2]
-        h = x_gates.new_zeros(g, b, self.hidden)
+    def recur(self, x_gates: Sequence[torch.Tensor]) -> torch.Tensor:
+        """Input gates of each step, oldest first, each ``[G, B, 4 * hidden]`` -> last hidden state ``[G, B, hidden]``.
+
+        Pass ``x.unbind(dim=2)`` for gates ``x`` ``[G, B, T, 4 * hidden]`` (not ``x[:, :, step]``:
+        its backward would zero-fill a full-size gradient per step), or the slots of
+        :class:`EpisodeWindows`.
+        """
+        g, b = x_gates[0].shape[:2]
+        h = x_gates[0].new_zeros(g, b, self.hidden)
         c = torch.zeros_like(h)
-        # unbind, not x_gates[:, :, step]: its backward stacks once instead of zero-filling a
-        # full-size gradient per step (which dominated the update's time).
-        for x_step in x_gates.unbind(dim=2):
+        for x_step in x_gates:
             gates = torch.baddbmm(x_step, h, self.w_rec)
             i, f, cell, o = gates.chunk(4, dim=-1)
             c = torch.sigmoid(f) * c + torch.sigmoid(i) * torch.tanh(cell)
@@ -130,7 +169,7 @@ class GroupLSTM(nn.Module):
 
     def forward(self, seq: torch.Tensor) -> torch.Tensor:
         """``seq`` ``[G, B, T, in]`` -> last hidden state ``[G, B, hidden]``."""
-        return self.recur(self.input_gates(seq))
+        return self.recur(self.input_gates(seq).unbind(dim=2))
 
 
 class ActorCritic(nn.Module):
@@ -179,7 +218,7 @@ class ActorCritic(nn.Module):
     def _summarise(self, per_step: torch.Tensor) -> torch.Tensor:
         """Windows of per-step outputs ``[G, B, T, k]`` -> ``[G, B, hidden]``."""
         if self.recurrent:
-            return self.core.recur(per_step)
+            return self.core.recur(per_step.unbind(dim=2))
         return per_step[:, :, -1]
 
     def _grouped(self, x: torch.Tensor) -> torch.Tensor:
@@ -226,12 +265,9 @@ class ActorCritic(nn.Module):
         x = self._grouped(obs.transpose(1, 2))  # [G, B', T, dim]
         g, b = x.shape[:2]
         per_step = self._per_step(self.features(x.reshape(g, b * steps, d)).reshape(g, b, steps, -1))
-        if self.recurrent:
-            idx = (torch.arange(steps)[:, None] - window + 1 + torch.arange(window)[None, :]).clamp(min=0)
-            windows = per_step[:, :, idx]  # [G, B', T, window, k]
-        else:
-            windows = per_step[:, :, :, None]
-        h = self._summarise(windows.reshape(g, b * steps, windows.shape[3], -1)).reshape(g, b, steps, -1)
+        # The LSTM reads each step's window of input gates; plain PPO the current step only.
+        h = self.core.recur(EpisodeWindows.apply(per_step, window)) if self.recurrent else per_step
+        h = h.reshape(g, b, steps, -1)
         logits, value = self._heads(h, n_envs)  # [E, N, T, ...]
         logits, value = logits.transpose(1, 2), value.transpose(1, 2)
         return logits.masked_fill(mask == 0, MASKED_LOGIT), value

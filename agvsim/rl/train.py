@@ -124,7 +124,9 @@ class Trainer:
         self.core.rng = np.random.default_rng(self.world_seed)
         self.window = cfg.window if cfg.method == "lstm" else 1
         self.net = build_policy(cfg, self.core.spec)
-        self.optimizer = torch.optim.Adam(self.net.parameters(), lr=cfg.ppo.lr, eps=1e-5)
+        # foreach: the multi-tensor Adam, the same steps bit for bit as the per-tensor loop (torch's
+        # default on CPU) in a fifth of the small tensor operations.
+        self.optimizer = torch.optim.Adam(self.net.parameters(), lr=cfg.ppo.lr, eps=1e-5, foreach=True)
         self.rng = np.random.default_rng([cfg.seed, 7])  # action sampling and minibatch order
         self.iteration = 0
         self.env_steps = 0
