@@ -85,12 +85,8 @@ class CheckpointActor:
     def act(self, obs: np.ndarray, mask: np.ndarray, view) -> np.ndarray:
         if self._started:
             ready = None if view is None else view.ready
-            if ready is None or ready.all():
-                self._step.push(obs)
-            else:  # asynchronous physics: only the AGVs about to move have a new observation
-                window = self._step.window.buffer  # [E, N, length, dim]
-                window[ready, :-1] = window[ready, 1:]
-                window[ready, -1] = obs[ready]
+            # In asynchronous physics only the AGVs about to move have a new observation.
+            self._step.push(obs, None if ready is None or ready.all() else ready)
         else:
             self._step.start(obs)
             self._started = True

@@ -96,9 +96,9 @@ class PolicyStep:
         self.window = ObservationWindow(obs.shape[0], obs.shape[1], self.length, obs.shape[-1])
         self.window.start(obs)
 
-    def push(self, obs: np.ndarray) -> None:
-        """The observations after a step."""
-        self.window.push(obs)
+    def push(self, obs: np.ndarray, agents: np.ndarray | None = None) -> None:
+        """The observations after a step (of the AGVs in mask ``agents`` only, if given)."""
+        self.window.push(obs, agents)
 
     @torch.no_grad()
     def __call__(

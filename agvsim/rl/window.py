@@ -28,10 +28,15 @@ class ObservationWindow:
         else:
             self.buffer[envs] = obs[envs][:, :, None, :]
 
-    def push(self, obs: np.ndarray) -> None:
-        """Append the newest observation, dropping the oldest."""
-        self.buffer[:, :, :-1] = self.buffer[:, :, 1:]
-        self.buffer[:, :, -1] = obs
+    def push(self, obs: np.ndarray, agents: np.ndarray | None = None) -> None:
+        """Append the newest observation, dropping the oldest: for every AGV, or only those in
+        the ``[n_envs, n_agvs]`` mask ``agents`` (in asynchronous physics, the AGVs about to move)."""
+        if agents is None:
+            self.buffer[:, :, :-1] = self.buffer[:, :, 1:]
+            self.buffer[:, :, -1] = obs
+        else:
+            self.buffer[agents, :-1] = self.buffer[agents, 1:]
+            self.buffer[agents, -1] = obs[agents]
 
     def current(self) -> np.ndarray:
         """A copy of the windows (safe to store while the buffer moves on)."""
