@@ -88,24 +88,13 @@ def bench_train(
 ) -> list[dict]:
     """Time ``iterations`` training iterations per fleet size in ``n_agvs`` after one warm-up iteration."""
     import tempfile
-    from dataclasses import replace
 
-    from .rl import PPOConfig, TrainConfig, Trainer
+    from .rl import Trainer
 
-    ppo = PPOConfig() if epochs is None else replace(PPOConfig(), epochs=epochs)
     rows = []
     for n in n_agvs:
         with tempfile.TemporaryDirectory() as tmp:
-            cfg = TrainConfig(
-                name="bench",
-                method=method,
-                n_envs=n_envs,
-                runs_dir=tmp,
-                torch_threads=torch_threads,
-                grid=GridConfig(n_agvs=n),
-                ppo=ppo,
-            )
-            trainer = Trainer(cfg)
+            trainer = Trainer(_bench_config("bench", method, n_envs, tmp, torch_threads, n, epochs))
             trainer.iterate()  # warm-up
             before, start = trainer.env_steps, time.perf_counter()
             for _ in range(iterations):
@@ -118,13 +107,33 @@ def bench_train(
                     "method": method,
                     "n_envs": n_envs,
                     "torch_threads": torch_threads,
-                    "epochs": ppo.epochs,
+                    "epochs": trainer.cfg.ppo.epochs,
                     "agent_steps_per_s": agent_steps / elapsed,
                     "env_steps_per_s": (trainer.env_steps - before) / elapsed,
                     "s_per_iteration": elapsed / iterations,
                 }
             )
     return rows
+
+
+def _bench_config(
+    name: str, method: str, n_envs: int, runs_dir: str, torch_threads: int, n_agvs: int, epochs
+):
+    """The default training config the speed measurements time (``epochs`` overrides PPO's)."""
+    from dataclasses import replace
+
+    from .rl import PPOConfig, TrainConfig
+
+    ppo = PPOConfig() if epochs is None else replace(PPOConfig(), epochs=epochs)
+    return TrainConfig(
+        name=name,
+        method=method,
+        n_envs=n_envs,
+        runs_dir=runs_dir,
+        torch_threads=torch_threads,
+        grid=GridConfig(n_agvs=n_agvs),
+        ppo=ppo,
+    )
 
 
 def _profile_parts():
@@ -182,10 +191,9 @@ def profile_train(
     """
     import tempfile
     from contextlib import ExitStack
-    from dataclasses import replace
     from unittest import mock
 
-    from .rl import PPOConfig, TrainConfig, Trainer
+    from .rl import Trainer
     from .rl.train import _tensorboard
 
     parts = _profile_parts()
@@ -201,24 +209,14 @@ def profile_train(
 
         return wrapper
 
-    ppo = PPOConfig() if epochs is None else replace(PPOConfig(), epochs=epochs)
     with tempfile.TemporaryDirectory() as tmp:
-        cfg = TrainConfig(
-            name="profile",
-            method=method,
-            n_envs=n_envs,
-            runs_dir=tmp,
-            torch_threads=torch_threads,
-            grid=GridConfig(n_agvs=n_agvs),
-            ppo=ppo,
-        )
-        trainer = Trainer(cfg)
+        trainer = Trainer(_bench_config("profile", method, n_envs, tmp, torch_threads, n_agvs, epochs))
         trainer.run_dir.mkdir(parents=True, exist_ok=True)
         writer = _tensorboard(trainer.run_dir / "tb")
 
         def one_iteration():
             trainer._log(writer, trainer.iterate())
-            if trainer.iteration % cfg.checkpoint_every == 0:
+            if trainer.iteration % trainer.cfg.checkpoint_every == 0:
                 trainer.save()
 
         one_iteration()  # warm-up

@@ -7,18 +7,9 @@ import importlib.util
 from pathlib import Path
 
 from agvsim.rl.config import PAPER_PPO, TrainConfig, load_config, to_dict
+from agvsim.rl.train import _flat
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def _flat(data: dict, prefix: str = "") -> dict:
-    out = {}
-    for key, value in data.items():
-        if isinstance(value, dict):
-            out.update(_flat(value, f"{prefix}{key}."))
-        else:
-            out[f"{prefix}{key}"] = value
-    return out
 
 
 def _changes(cfg: TrainConfig) -> set[str]:
