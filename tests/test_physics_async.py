@@ -91,7 +91,7 @@ def test_reservation_lets_only_one_of_two_agvs_into_a_cell():
 
 
 def test_a_head_on_meeting_in_a_one_wide_corridor_is_a_deadlock():
-    core = world(deadlock_s=6.0)
+    core = world(deadlock_s=6.0, give_up_s=0)  # they wait for ever (until their moves time out)
     place(core, [(1, 4), (3, 4)], [-np.pi / 2, np.pi / 2], [(6, 4), (0, 4)])  # facing each other
     drive(core, [S, N], 8)
     m = core.episode_metrics()
@@ -154,3 +154,65 @@ def test_bad_execution_settings_are_named():
         AsyncConfig(safety="none")
     with pytest.raises(ConfigError, match="deadlock_s"):
         AsyncConfig(deadlock_s=0)
+
+
+def test_a_cell_another_agv_is_driving_into_looks_occupied_to_the_others():
+    seen = {}
+    for claims in (True, False):
+        core = world(claims_occupy=claims, wait_s=0.5)
+        place(core, [(3, 3), (2, 4)], [0.0, -np.pi / 2], [(3, 7), (6, 4)])
+        core.step(np.array([[E, W]]))  # AGV 1's short wait ends while AGV 0 drives into (3, 4)
+        assert core.ready[0].tolist() == [False, True] and core.driver.cells()[0] == SMALL.cell(3, 3)
+        _, mask = core.observe()
+        seen[claims] = int(mask[0, 1, S])
+    assert seen == {True: 0, False: 1}  # only the claim rule masks the move into AGV 0's target
+
+
+def test_a_reserved_cell_is_masked_and_a_move_waiting_for_it_gives_up():
+    core = world(safety="reservation", give_up_s=2.0)
+    place(core, [(3, 4), (3, 3)], [0.0, 0.0], [(3, 4), (3, 7)])  # AGV 0 stands where AGV 1 wants to go
+    while not core.ready[0, 1] or not core.moves or core.moves[-1].agv != 1:
+        core.step(np.array([[W, E]]))
+    last = core.moves[-1]
+    assert not last.reached and 2.0 - 1e-6 <= last.seconds < 2.5  # gave up at 2 s, long before 8 s
+    assert core.give_ups.tolist() == [0, 1] and core.episode_metrics()["timeouts"][0] == 0
+    assert core.observe()[1][0, 1, E] == 0  # it asks again with the held cell masked
+    assert core.driver.cells()[1] == SMALL.cell(3, 3) and core.counters["conflicts"][0, 1] == 1
+
+
+def test_of_two_agvs_waiting_for_each_others_cells_the_higher_index_yields_at_once():
+    core = world(safety="reservation", give_up_s=0)
+    place(core, [(3, 3), (3, 4)], [0.0, np.pi], [(3, 7), (3, 0)])  # head-on, each on the other's path
+    core.step(np.array([[E, WE]]))
+    assert core.ready[0].tolist() == [False, True] and core.give_ups.tolist() == [0, 1]
+    assert core.moves[-1].agv == 1 and core.moves[-1].seconds < 0.1
+
+
+def test_wait_cycles_are_found_and_only_their_highest_member_yields():
+    from agvsim.physics.reservation import ReservationTable
+
+    table = ReservationTable(SMALL, 6, 1.0, 0.4)
+    cells = np.array([SMALL.cell(3, c) for c in range(6)])
+    table.reset(cells)
+    # 0 -> 1 -> 2 -> 0 is a cycle; 3 waits for 0 (a chain into it); 4 <-> 5 a second cycle.
+    want = cells[[1, 2, 0, 0, 5, 4]]
+    wanting = np.ones(6, dtype=bool)
+    assert table.cycle_yielders(wanting, want).tolist() == [False, False, True, False, False, True]
+    wanting[1] = False  # 1 no longer waits: the first cycle is broken
+    assert table.cycle_yielders(wanting, want).tolist() == [False] * 5 + [True]
+    wanting[4] = False
+    assert not table.cycle_yielders(wanting, want).any()
+
+
+def test_the_protective_field_stops_two_agvs_converging_on_a_junction_from_the_side():
+    contacts = {}
+    for field in (False, True):
+        core = world(protective_field=field)
+        place(core, [(3, 3), (2, 4)], [0.0, -np.pi / 2], [(3, 7), (6, 4)])  # both enter (3, 4) at once
+        while core.data.time < 6.0 and not core.ended[0]:
+            core.step(np.array([[E, S]]))
+        m = core.episode_metrics()
+        contacts[field] = m["contacts_agv"][0]
+        if field:
+            assert m["safety_stops"][0] >= 1 and core.give_ups.sum() >= 1
+    assert contacts[False] > 0 and contacts[True] == 0  # the ray ahead alone lets them collide

@@ -18,6 +18,17 @@ what continuous dynamics brings. :class:`AsyncPhysicsCore` drops both:
   what a real fleet has, in two variants (``AsyncConfig.safety``): ``"local"``, the safety layer
   of each AGV (:mod:`agvsim.physics.safety`) and the policy's own masks; ``"reservation"``, that
   plus decentralised cell tokens (:mod:`agvsim.physics.reservation`).
+- **What an AGV knows of the others.** A cell another AGV claims looks occupied in the
+  observation and masks (the grid world's occupancy rule, ``AsyncConfig.claims_occupy``): the
+  cell it stands on, and while it moves its source and target cells; with reservation, every
+  cell whose token it holds. So a policy stops asking for a cell another AGV is entering.
+- **Nobody waits for ever.** A move held still (waiting for a token, or stopped by the safety
+  layer) for ``give_up_s`` ends where the AGV is, as a refused move, and the AGV asks its actor
+  again, which now sees the cell claimed. With reservation, a cycle of AGVs waiting for each
+  other's tokens is found each tick and its highest-index AGV gives up at once
+  (:meth:`~agvsim.physics.reservation.ReservationTable.cycle_yielders`). The safety layer also
+  brakes for AGVs in the corridor ahead, not only on the ray straight ahead
+  (``protective_field``), so AGVs converging on a junction from the side stop apart.
 
 A move that ends off its target (a timeout, a bumper stop) or that touched another AGV counts as
 a conflict, one that touched a static obstacle as an obstacle hit (both earn ``r_o``), as in
@@ -35,6 +46,7 @@ Metrics added to the physics world's: ``deadlocks`` (an AGV on duty whose pose h
 (times an AGV had to wait for a cell's token), ``decisions`` and ``move_time_mean`` /
 ``move_time_max`` (seconds of the moves that drove: :attr:`AsyncPhysicsCore.moves` keeps every
 move for a distribution), beside ``delivery_time_measured`` and the physical metrics.
+:attr:`AsyncPhysicsCore.give_ups` counts the moves each AGV gave up.
 """
 
 from __future__ import annotations
@@ -91,6 +103,23 @@ class AsyncConfig:
     """An AGV on duty that has not moved for this many simulated seconds is deadlocked."""
     still_m: float = setting(0.05, gt=0)
     """Moving less than this many metres counts as not moving."""
+    claims_occupy: bool = True
+    """Observations and masks see a cell as occupied while another AGV claims it: the cell it
+    stands on, the cell its move started from and the cell it drives into, and (with
+    reservation) every cell whose token it holds. The grid world's occupancy rule, so a policy
+    stops asking for a cell another AGV is entering; off, only the cells the AGV centres are in."""
+    give_up_s: float = setting(2.0, ge=0)
+    """A move still waiting for its cell's token, or held at a standstill by the safety layer,
+    after this many seconds ends where the AGV is (a refused move): the AGV asks its actor again,
+    which now sees the cell claimed, instead of waiting for ever (0: never, only ``move_timeout_s``)."""
+    protective_field: bool = True
+    """The safety layer also brakes for any AGV in the corridor its chassis sweeps ahead (a laser
+    scanner's field, :meth:`~agvsim.physics.safety.SafetyLayer.field_limit`), not only for what
+    the single ray straight ahead sees, so AGVs converging on a junction from the side stop apart."""
+    yield_cycles: bool = True
+    """With reservation, AGVs that wait for each other's tokens in a cycle (a deadlock no timing
+    resolves) are found each tick, and the lowest-priority one of each cycle (the highest index)
+    gives up its move at once."""
 
     def __post_init__(self) -> None:
         check(self)
@@ -155,6 +184,9 @@ class AsyncPhysicsCore(PhysicsCore):
         self._anchor = np.zeros((n, 2))
         self._still_since = np.zeros(n)
         self._deadlocked = np.zeros(n, dtype=bool)
+        self._stalled_since = np.full(n, np.nan)  # when the running move was last held still
+        self.give_ups = np.zeros(n, dtype=np.int64)
+        """``[n]`` moves each AGV gave up this episode (held too long, or yielding in a wait cycle)."""
         self._result = None
 
     # ------------------------------------------------------------------ episodes
@@ -169,6 +201,8 @@ class AsyncPhysicsCore(PhysicsCore):
         self._wants[:] = False
         self._touching[:] = False
         self._deadlocked[:] = False
+        self._stalled_since[:] = np.nan
+        self.give_ups[:] = 0
         self._anchor[:] = self.driver.poses()[0]
         self._still_since[:] = 0.0
         self.safety.reset()
@@ -206,6 +240,7 @@ class AsyncPhysicsCore(PhysicsCore):
         self._chosen[start], self._driven[start] = a[start], driven[start]
         self._hit[start] = hit[start]
         self._t0[start] = self.data.time
+        self._stalled_since[start] = np.nan
         self._contacts[start] = 0
         self._active |= start
         self.decisions += start & ~self.frozen[0]
@@ -220,8 +255,10 @@ class AsyncPhysicsCore(PhysicsCore):
         run = drv.begin()
         waits = self._driven == _WAIT
         while True:
-            hold = self._reserve(run)
+            hold, yielding = self._reserve(run)
             cap = self.safety.speed_limit(drv.rangefinders(), ctl.v_cmd)
+            if ex.protective_field:
+                cap = np.minimum(cap, self.safety.field_limit(*run.state[:3], ctl.v_cmd))
             cap[hold] = 0.0
             ctl.speed_limit = cap
             wheels, settled = drv.control(run)
@@ -234,20 +271,34 @@ class AsyncPhysicsCore(PhysicsCore):
             self._watch_deadlocks(run, now)
             elapsed = now - self._t0
             timed_out = ~settled & (elapsed >= ex.move_timeout_s - _EPS)
-            done = np.where(waits, elapsed >= ex.wait_s - _EPS, settled) | timed_out
+            gave_up = self._give_up(hold | (driving & (cap <= 0.0)), now) | yielding
+            done = np.where(waits, elapsed >= ex.wait_s - _EPS, settled) | timed_out | gave_up
             if ex.bumper_stop:
                 done |= ~waits & touching & ~self._touching
             self._touching = touching
             ended = self._active & done
             if ended.any():
+                self.give_ups += ended & gave_up & ~timed_out
                 break
         return self._facts(run, ended, waits, timed_out & ended, elapsed)
 
-    def _reserve(self, run: TickRun) -> np.ndarray:
-        """``[n]`` AGVs still waiting for their target cell's token (none without reservation)."""
+    def _give_up(self, stalled: np.ndarray, now: float) -> np.ndarray:
+        """``[n]`` running moves held still (``stalled``) for ``give_up_s``: they end where the AGV is."""
+        since = self._stalled_since
+        since[~stalled] = np.nan
+        since[stalled & np.isnan(since)] = now
+        limit = self.execution.give_up_s
+        return self._active & stalled & (now - since >= limit - _EPS) if limit > 0 else stalled & False
+
+    def _reserve(self, run: TickRun) -> tuple[np.ndarray, np.ndarray]:
+        """``([n] AGVs still waiting for their target cell's token, [n] those that yield now)``.
+
+        Without reservation nobody waits; without ``yield_cycles`` nobody yields.
+        """
         res = self.reservations
+        none = np.zeros(self.n_agvs, dtype=bool)
         if res is None:
-            return np.zeros(self.n_agvs, dtype=bool)
+            return none, none
         target = self.driver.controller.target_cell
         res.release(np.column_stack([run.state[0], run.state[1]]), target)
         if self._wants.any():
@@ -256,7 +307,10 @@ class AsyncPhysicsCore(PhysicsCore):
             # A wait is counted when a request is first refused (the tick the move starts).
             fresh = self._wants & waiting_before & (self.data.time - self._t0 < _EPS)
             self.events["reservation_waits"] += fresh
-        return self._wants.copy()
+        yielding = none
+        if self.execution.yield_cycles and self._wants.sum() >= 2:
+            yielding = res.cycle_yielders(self._wants, target)
+        return self._wants.copy(), yielding
 
     def _watch_deadlocks(self, run: TickRun, now: float) -> None:
         x, y = run.state[0], run.state[1]
@@ -318,8 +372,25 @@ class AsyncPhysicsCore(PhysicsCore):
         cells = np.where(seen >= 0, seen, self.pos[0])
         occupant = self.occupant.reshape(1, -1)
         occupant[:] = -1
+        if self.execution.claims_occupy:
+            self._mark_claims(occupant[0])
         occupant[0, cells] = np.arange(self.n_agvs)
         return GridCore._observe(self, cells[None])
+
+    def _mark_claims(self, occupant: np.ndarray) -> None:
+        """Write into ``occupant`` ``[cells]`` the cells the AGVs claim besides the one they are in
+        (``AsyncConfig.claims_occupy``): an AGV mid-move holds its source and target cells, and
+        with reservation every cell whose token it holds. Tokens first, so a waiting AGV's target
+        (which it does not hold) is not claimed for it."""
+        agv = np.arange(self.n_agvs)
+        moving = self._active & (self._driven != _WAIT)
+        if self.reservations is not None:
+            held = np.flatnonzero(self.reservations.holder >= 0)
+            occupant[held] = self.reservations.holder[held]
+            moving &= ~self._wants
+        occupant[self.pos[0][moving]] = agv[moving]
+        target = self.driver.controller.target_cell
+        occupant[target[moving]] = agv[moving]
 
     # ------------------------------------------------------------------ metrics
     def move_durations(self, drove: bool = True) -> np.ndarray:

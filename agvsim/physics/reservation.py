@@ -3,8 +3,10 @@
 Fleet traffic managers keep AGVs apart by zones: each cell has one token, an AGV asks for the
 token of the cell its move enters and waits (holding its own cell) until it gets it, and it gives
 a token back once its footprint has left that cell. Two AGVs therefore never occupy one cell's
-footprint at once, whatever their timing; what it cannot prevent is two AGVs waiting for each
-other's cells (a deadlock, which the world detects and the policy has to resolve).
+footprint at once, whatever their timing; what it cannot prevent is AGVs waiting for each
+other's cells in a cycle. :meth:`ReservationTable.cycle_yielders` finds such cycles (every AGV
+waits for one token, so the waits form a functional graph) and names one AGV per cycle to give
+up its move; what it does next is its policy's choice (the world shows it the held cells).
 
 :class:`ReservationTable` is array code over all AGVs: one ``holder`` array over cells. Requests
 in the same tick for one free cell go to the lowest AGV index (deterministic). The footprint is
@@ -76,6 +78,37 @@ class ReservationTable:
         d = np.maximum(np.abs(xy[agv] - self._centre[cells]) - self._half, 0.0)
         left = (d * d).sum(axis=1) > self._r2
         self.holder[cells[left & (cells != keep[agv])]] = -1
+
+    def waits_for(self, wanting: np.ndarray, cells: np.ndarray) -> np.ndarray:
+        """``[n]`` the AGV whose token each AGV of mask ``wanting`` waits for (-1: none, or not waiting)."""
+        holder = self.holder[np.asarray(cells, dtype=np.int64)]
+        return np.where(wanting & (holder != self._agv), holder, -1)
+
+    def cycle_yielders(self, wanting: np.ndarray, cells: np.ndarray) -> np.ndarray:
+        """``[n]`` bool: the highest-index AGV of every cycle of token waits (a deadlock no timing
+        resolves: each AGV of it holds the cell the previous one wants).
+
+        Every AGV waits for at most one other, so the waits form a functional graph and an AGV is
+        on a cycle exactly when following the waits from it comes back to it within ``n`` hops.
+        """
+        nxt = self.waits_for(wanting, cells)
+        out = np.zeros(self.n, dtype=bool)
+        waiting = nxt >= 0
+        if not (waiting & (nxt[np.maximum(nxt, 0)] >= 0)).any():
+            return out  # nobody waits for an AGV that waits itself: no cycle
+        on_cycle = np.zeros(self.n, dtype=bool)
+        cur = nxt.copy()
+        for _ in range(self.n):
+            on_cycle |= cur == self._agv
+            cur = np.where(cur >= 0, nxt[np.maximum(cur, 0)], -1)
+        if not on_cycle.any():
+            return out
+        # Label each cycle by its highest member: propagate the maximum around it n times.
+        label = np.where(on_cycle, self._agv, -1)
+        for _ in range(self.n):
+            label = np.where(on_cycle, np.maximum(label, label[np.maximum(nxt, 0)]), -1)
+        out[on_cycle & (label == self._agv)] = True
+        return out
 
     def held(self, agv: int) -> np.ndarray:
         """Cells whose token AGV ``agv`` holds, ascending."""

@@ -19,6 +19,14 @@ cell), more than the default ``stop_gap``, so it only slows the last centimetres
 the AGV is entering. The layer only caps speed: the AGV may still turn in place, and it resumes
 as soon as the reading clears. It knows nothing of the other AGVs' plans (that is what cell
 reservation adds, :mod:`agvsim.physics.reservation`).
+
+A single ray straight ahead misses an AGV that drives into a junction from the side until the
+two touch. :meth:`SafetyLayer.field_limit` adds the protective *field* of a laser scanner: the
+corridor the chassis sweeps ahead (its width plus ``field_margin`` each side), in which any other
+AGV's footprint circle counts as an obstacle at the distance from the front face to that circle,
+through the same braking curve. Two AGVs converging on one cell from the side then both brake,
+each for its half, and stop apart; whichever gives up first (``AsyncConfig.give_up_s``) lets
+the other through.
 """
 
 from __future__ import annotations
@@ -39,10 +47,16 @@ class SafetyLayer:
         stop_gap: Distance in metres between the sensor face and an obstacle at which the AGV stands.
     """
 
-    def __init__(self, cfg: PhysicsConfig, n_agvs: int, stop_gap: float):
+    def __init__(self, cfg: PhysicsConfig, n_agvs: int, stop_gap: float, field_margin: float = 0.05):
         self._two_brake = 2.0 * cfg.controller.brake_fraction * cfg.agv.max_accel
         self._period = cfg.agv.rangefinder_period
         self.stop_gap = stop_gap
+        agv = cfg.agv
+        self._front = 0.5 * agv.chassis_length
+        self._radius = agv.footprint_radius
+        self._lane = 0.5 * agv.chassis_width + field_margin + agv.footprint_radius  # centre offsets
+        self._self = np.eye(n_agvs, dtype=bool)
+        self._yields = np.tri(n_agvs, k=-1, dtype=bool)  # [i, j]: i > j, so i brakes for j's prediction
         self.stopped = np.zeros(n_agvs, dtype=bool)
         """``[n]`` AGVs the layer holds at a standstill now (their move wants to drive on)."""
 
@@ -54,6 +68,36 @@ class SafetyLayer:
         and the last speed commands ``v_cmd`` ``[n]`` (their sign is the direction of travel)."""
         ahead = np.where(v_cmd >= 0, ranges[:, _FRONT], ranges[:, _BACK])
         ahead = np.where(ahead < 0, np.inf, ahead)
+        return self._braking(ahead, v_cmd)
+
+    def field_limit(self, x: np.ndarray, y: np.ndarray, yaw: np.ndarray, v_cmd: np.ndarray) -> np.ndarray:
+        """``[n]`` speed caps from the other AGVs in each AGV's protective field (module docstring),
+        from the poses ``x, y, yaw`` ``[n]`` and the speed commands ``v_cmd`` (their sign is the
+        direction of travel).
+
+        Another AGV counts where it is and where it would stand if it braked now (its stopping
+        distance ahead), so one that drives toward the corridor from the side is seen before it
+        enters it. Of two AGVs that see each other, the lower index has the right of way: it
+        brakes only for the other's footprint where it is, the other also for its prediction.
+        """
+        sign = np.where(v_cmd >= 0, 1.0, -1.0)
+        fx, fy = np.cos(yaw) * sign, np.sin(yaw) * sign  # [n] direction of travel
+        stopping = v_cmd * v_cmd / self._two_brake + np.abs(v_cmd) * self._period
+        free = np.full(len(x), np.inf)
+        for k, share in enumerate((0.0, 0.5, 1.0)):
+            px, py = x + fx * stopping * share, y + fy * stopping * share  # [n] AGV j, predicted
+            dx, dy = px[None, :] - x[:, None], py[None, :] - y[:, None]  # [n, n] AGV j seen from AGV i
+            along = dx * fx[:, None] + dy * fy[:, None]
+            side = np.abs(dx * fy[:, None] - dy * fx[:, None])
+            inside = (side < self._lane) & (along > 0) & (self._yields if k else ~self._self)
+            # From the front face to the circle's nearest point inside the corridor.
+            overlap = np.maximum(side - self._lane + self._radius, 0.0)
+            reach = np.sqrt(np.maximum(self._radius**2 - overlap * overlap, 0.0))
+            free = np.minimum(free, np.where(inside, along - self._front - reach, np.inf).min(axis=1))
+        return self._braking(np.maximum(free, 0.0), v_cmd)
+
+    def _braking(self, ahead: np.ndarray, v_cmd: np.ndarray) -> np.ndarray:
+        """The braking-curve cap for an obstacle ``ahead`` metres in front of the sensor face."""
         gap = 0.5 * (ahead - self.stop_gap) - np.abs(v_cmd) * self._period
         return np.sqrt(np.maximum(gap, 0.0) * self._two_brake)
 
