@@ -18,12 +18,18 @@ ROOT = Path(__file__).resolve().parent.parent
 CHECKPOINTS = ROOT / "assets" / "checkpoints"
 GENERALIST_5 = CHECKPOINTS / "generalist-5agv-lstm.pt"
 GENERALIST_10 = CHECKPOINTS / "generalist-10agv-lstm.pt"
+LIFELONG_5 = CHECKPOINTS / "lifelong-5agv-lstm.pt"
+LIFELONG_10 = CHECKPOINTS / "lifelong-10agv-lstm.pt"
 
 # Greedy tasks delivered over episodes 0-3 of seed 12345 (20 tasks in all), with a margin below
 # what the shipped checkpoint does (18); shortest-path delivers 17 on the same sets.
 MIN_TASKS_5 = 16
 # The same for 10 AGVs (40 tasks): the shipped checkpoint delivers 35, shortest-path 26.
 MIN_TASKS_10 = 30
+# Lifelong (100 steps an episode, tasks never run out), episodes 0-3 of seed 12345: the shipped
+# checkpoints deliver 61 (5 AGVs) and 86 (10 AGVs), shortest-path 45 and 47.
+MIN_LIFELONG_5 = 55
+MIN_LIFELONG_10 = 75
 
 
 def test_generalist_5agv_is_small_and_loads_as_an_actor():
@@ -33,7 +39,13 @@ def test_generalist_5agv_is_small_and_loads_as_an_actor():
 
 
 @pytest.mark.parametrize(
-    ("path", "n_agvs", "least"), [(GENERALIST_5, 5, MIN_TASKS_5), (GENERALIST_10, 10, MIN_TASKS_10)]
+    ("path", "n_agvs", "least"),
+    [
+        (GENERALIST_5, 5, MIN_TASKS_5),
+        (GENERALIST_10, 10, MIN_TASKS_10),
+        (LIFELONG_5, 5, MIN_LIFELONG_5),
+        (LIFELONG_10, 10, MIN_LIFELONG_10),
+    ],
 )
 def test_generalists_finish_their_tasks_on_a_fixed_seed(capsys, path, n_agvs, least):
     assert path.stat().st_size < 1_000_000

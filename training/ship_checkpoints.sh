@@ -13,7 +13,7 @@ cd "$(dirname "$0")/.."
 AGVSIM="${AGVSIM:-.venv/bin/agvsim}"
 PYTHON="${PYTHON:-.venv/bin/python}"
 mkdir -p assets/checkpoints
-for name in generalist-5agv-lstm generalist-10agv-lstm; do
+for name in generalist-5agv-lstm generalist-10agv-lstm lifelong-5agv-lstm lifelong-10agv-lstm; do
     rm -rf "runs/$name"
     "$AGVSIM" train --config "training/$name.toml" --quiet
     "$PYTHON" - "runs/$name/checkpoint.pt" "assets/checkpoints/$name.pt" <<'PY'
