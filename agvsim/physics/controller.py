@@ -208,15 +208,15 @@ class GridActionController:
                 & (abs_wr < self._settle_w)
             )
             # Arrived: from now on steer to the final heading.
-            self._path_yaw[near], self._pc[near], self._ps[near] = (
-                self.target_yaw[near], self._fc[near], self._fs[near]
-            )  # fmt: skip
+            np.copyto(self._path_yaw, self.target_yaw, where=near)
+            np.copyto(self._pc, self._fc, where=near)
+            np.copyto(self._ps, self._fs, where=near)
         else:
             settled = near
         d = rx * self._pc + ry * self._ps  # along-track distance to go
         cross = rx * self._ps - ry * self._pc  # > 0: the AGV is left of its path
         abs_cross = np.abs(cross)
-        if abs_cross.max(initial=0.0) > self._half_tol:
+        if np.maximum.reduce(abs_cross, initial=0.0) > self._half_tol:
             # Pushed off the path so that the target lies well to the side: turn toward it.
             off = ~near & ~self.turning & (abs_cross > self._half_tol) & (np.abs(d) < 3.0 * abs_cross)
             if off.any():

@@ -26,7 +26,7 @@ from .fidelity import Fidelity
 from .frames import xy_to_cell
 from .index import CONTACT_KINDS, ModelIndex
 from .model import build_model, default_start_cells
-from .sim import CheckedStepper, contact_pairs, planar_arrays, planar_state, set_poses
+from .sim import CheckedStepper, PlanarReader, contact_pairs, planar_arrays, planar_state, set_poses
 
 
 @dataclass(frozen=True)
@@ -87,6 +87,17 @@ class TickRun:
     """``[n]`` sum of ``|torque * wheel speed|`` over physics steps (times the timestep: joules)."""
     min_gap2: float
     """Smallest squared centre distance of two AGVs."""
+    xy: np.ndarray | None = None
+    """``[2, n]`` rows x, y of :attr:`state` (its first two arrays are views of these rows)."""
+
+
+def _strided_view(array: np.ndarray, at: np.ndarray) -> np.ndarray | None:
+    """A live view of ``array[at]`` when ``at`` is evenly spaced (None otherwise)."""
+    at = np.asarray(at).reshape(-1)
+    step = int(at[1] - at[0]) if len(at) > 1 else 1
+    if len(at) == 0 or step <= 0 or (np.diff(at) != step).any():
+        return None
+    return array[int(at[0]) : int(at[-1]) + 1 : step]
 
 
 class PhysicsDriver:
@@ -121,6 +132,11 @@ class PhysicsDriver:
             raise ValueError(f"model has {self.index.n_agvs} AGVs, expected {n_agvs}")
         self.controller = GridActionController(layout, self.cfg, n_agvs)
         self._stepper = CheckedStepper(self.model, self.data, self.index)
+        self._planar = PlanarReader(self.data, self.index)
+        self._history = self.data.history  # live view
+        # One gather per tick reads the torque and wheel speed samples, [2, n, 2, nsample].
+        self._work_at = np.stack([self.index.torque_history, self.index.speed_history])
+        self._bumpers = _strided_view(self.data.sensordata, self.index.bumper)
         self._motor = self.index.motor.reshape(-1)
         if np.array_equal(self._motor, np.arange(len(self._motor))):
             # Motors come first and in AGV order (the builder attaches AGVs one by one): write
@@ -136,12 +152,17 @@ class PhysicsDriver:
         self._not_self = np.where(np.eye(n_agvs, dtype=bool), np.inf, 0.0)
         self.reset(cells, start_headings)
 
-    def _min_gap2(self, x: np.ndarray, y: np.ndarray) -> float:
-        """Smallest squared centre distance between two AGVs (inf for fewer than two)."""
+    def _min_gap2(self, xy: np.ndarray) -> float:
+        """Smallest squared centre distance between two AGVs (inf for fewer than two).
+
+        ``xy`` is ``[2, n]``; both coordinates are differenced in one operation, then squared and
+        summed exactly as ``dx * dx + dy * dy``.
+        """
         if self.n_agvs < 2:
             return np.inf
-        dx, dy = np.subtract.outer(x, x), np.subtract.outer(y, y)
-        return float((dx * dx + dy * dy + self._not_self).min())
+        diff = xy[:, :, None] - xy[:, None, :]
+        diff *= diff
+        return float(np.minimum.reduce((diff[0] + diff[1] + self._not_self).reshape(-1)))
 
     @property
     def n_agvs(self) -> int:
@@ -226,17 +247,18 @@ class PhysicsDriver:
     # execution): begin() a run, then per tick control() and advance(), then report().
     def begin(self) -> TickRun:
         """Start accumulating a stretch of control ticks from the state now."""
-        state = planar_arrays(self.data, self.index)
+        xy, yaw, speed, yaw_rate = self._planar.read()
         n = self.n_agvs
         return TickRun(
             t_start=self.data.time,
-            state=state,
+            state=(xy[0], xy[1], yaw, speed, yaw_rate),
             contact_ticks=np.zeros((n, len(CONTACT_KINDS)), dtype=np.int64),
             touching=np.zeros((n, len(CONTACT_KINDS)), dtype=bool),
             pairs=set(),
             distance=np.zeros(n),
             work=np.zeros(n),
-            min_gap2=self._min_gap2(state[0], state[1]),
+            min_gap2=self._min_gap2(xy),
+            xy=xy,
         )
 
     def control(self, run: TickRun) -> tuple[np.ndarray, np.ndarray]:
@@ -249,16 +271,18 @@ class PhysicsDriver:
         d, ix = self.data, self.index
         self._write_ctrl(wheels)
         self._stepper.step(self.cfg.control_decimation)
-        history = d.history
-        run.work += np.abs(history[ix.torque_history] * history[ix.speed_history]).sum(axis=(1, 2))
-        px, py = run.state[0], run.state[1]
-        run.state = planar_arrays(d, ix)
-        x, y = run.state[0], run.state[1]
-        dx, dy = x - px, y - py
-        run.distance += np.sqrt(dx * dx + dy * dy)
+        samples = self._history.take(self._work_at)
+        run.work += np.abs(samples[0] * samples[1]).sum(axis=(1, 2))
+        pxy = run.xy if run.xy is not None else np.stack(run.state[:2])
+        xy, yaw, speed, yaw_rate = self._planar.read()
+        run.state, run.xy = (xy[0], xy[1], yaw, speed, yaw_rate), xy
+        step = xy - pxy
+        step *= step
+        run.distance += np.sqrt(step[0] + step[1])
         if self.n_agvs > 1:
-            run.min_gap2 = min(run.min_gap2, self._min_gap2(x, y))
-        if d.sensordata[ix.bumper].any():
+            run.min_gap2 = min(run.min_gap2, self._min_gap2(xy))
+        bumpers = self._bumpers if self._bumpers is not None else d.sensordata[ix.bumper]
+        if np.count_nonzero(bumpers):
             summary = contact_pairs(self.model, d, ix)
             run.contact_ticks += summary.flags
             run.touching = summary.flags > 0

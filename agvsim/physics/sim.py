@@ -74,7 +74,13 @@ def step_checked(
 
 
 class CheckedStepper:
-    """:func:`step_checked` for a hot loop: keeps a live view of the warning counters.
+    """:func:`step_checked` for a hot loop: keeps live views of the warning counters and ``qacc``.
+
+    The per-call check costs about a microsecond: the whole counter array is compared as bytes
+    (only when it changed are the watched counters looked at, so a warning that is not watched,
+    e.g. a full contact buffer, never raises), and ``qacc`` is tested through its dot product
+    with itself, NaN or infinite if any entry is (MuJoCo's own checks keep entries below 1e10,
+    whose squares cannot overflow).
 
     Args:
         model, data: The simulation.
@@ -83,18 +89,24 @@ class CheckedStepper:
 
     def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, index: ModelIndex):
         self.model, self.data, self.index = model, data, index
-        self._counts = data.warning.number  # a live view into mjData
+        self._counts = data.warning.number  # live views into mjData
+        self._qacc = data.qacc
         self._before = self._counts[_WATCHED_IDS].copy()
+        self._seen = self._counts.tobytes()
 
     def step(self, nstep: int) -> None:
         """Advance ``nstep`` physics steps; raise :class:`PhysicsError` on divergence."""
         t0 = self.data.time
         mujoco.mj_step(self.model, self.data, nstep)
-        after = self._counts[_WATCHED_IDS]
-        # A NaN anywhere in qacc makes the sum NaN; MuJoCo's own checks keep values < 1e10.
-        if (after != self._before).any() or not math.isfinite(self.data.qacc.sum()):
-            before, self._before = self._before, after
-            _raise_divergence(self.model, self.data, nstep, self.index, t0, before, after)
+        qacc = self._qacc
+        if self._counts.tobytes() != self._seen:
+            self._seen = self._counts.tobytes()
+            after = self._counts[_WATCHED_IDS]
+            if (after != self._before).any():
+                before, self._before = self._before, after
+                _raise_divergence(self.model, self.data, nstep, self.index, t0, before, after)
+        if not math.isfinite(qacc.dot(qacc)):
+            _raise_divergence(self.model, self.data, nstep, self.index, t0, self._before, self._before)
 
 
 def _raise_divergence(model, data, nstep, index, t0, before, after) -> None:
@@ -174,22 +186,50 @@ def planar_state(data: mujoco.MjData, index: ModelIndex):
 
 
 def planar_arrays(data: mujoco.MjData, index: ModelIndex):
-    """:func:`planar_state` as five ``[n]`` arrays ``(x, y, yaw, speed, yaw_rate)`` (hot path).
+    """:func:`planar_state` as five ``[n]`` arrays ``(x, y, yaw, speed, yaw_rate)``.
 
     The forward speed projects the world velocity on the chassis x axis (``cos yaw, sin yaw``
     scaled by the cosine of the pitch, which is 1 to within 1e-6 for a level AGV).
     """
-    if index.qpos_stride and index.qvel_stride:  # strided views, no gather
-        pose = data.qpos.reshape(index.n_agvs, index.qpos_stride).T
-        vel = data.qvel.reshape(index.n_agvs, index.qvel_stride).T
-        vel = (vel[0], vel[1], vel[5])
-    else:
-        pose = data.qpos[index.pose_qpos].T  # rows x, y, z, qw, qx, qy, qz
-        vel = data.qvel[index.planar_qvel].T  # rows vx, vy, wz
-    w, qx, qy, qz = pose[3], pose[4], pose[5], pose[6]
-    c = 1.0 - 2.0 * (qy * qy + qz * qz)  # R00: x axis, world x
-    s = 2.0 * (w * qz + qx * qy)  # R10: x axis, world y
-    return pose[0].copy(), pose[1].copy(), np.arctan2(s, c), vel[0] * c + vel[1] * s, vel[2].copy()
+    xy, yaw, speed, yaw_rate = PlanarReader(data, index).read()
+    return xy[0], xy[1], yaw, speed, yaw_rate
+
+
+class PlanarReader:
+    """:func:`planar_arrays` for a hot loop: the views into ``qpos`` and ``qvel`` are made once.
+
+    When the AGVs' joints tile ``qpos`` and ``qvel`` (the builder's layout) the views are live
+    strided views, so a read is a dozen array operations and no gather.
+
+    Args:
+        data: The simulation (the views stay valid for its lifetime).
+        index: Its model index.
+    """
+
+    def __init__(self, data: mujoco.MjData, index: ModelIndex):
+        self.data, self.index = data, index
+        self._views = None
+        if index.qpos_stride and index.qvel_stride:
+            pose = data.qpos.reshape(index.n_agvs, index.qpos_stride).T
+            vel = data.qvel.reshape(index.n_agvs, index.qvel_stride).T
+            self._views = (pose, vel[0:2], vel[5])
+
+    def read(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(xy [2, n] (rows x, y), yaw [n], speed [n], yaw_rate [n])``, fresh arrays."""
+        if self._views is not None:
+            pose, vxy, wz = self._views
+        else:
+            pose = self.data.qpos[self.index.pose_qpos].T  # rows x, y, z, qw, qx, qy, qz
+            vel = self.data.qvel[self.index.planar_qvel].T  # rows vx, vy, wz
+            vxy, wz = vel[0:2], vel[2]
+        # Rows (qy, qz) squared and (qw qz, qx qy): the same products and sums, in the same
+        # order, as the rotation matrix entries R00 = 1 - 2 (qy^2 + qz^2), R10 = 2 (qw qz + qx qy).
+        sq = pose[5:7] * pose[5:7]
+        cross = pose[3:5] * pose[6:4:-1]
+        c = 1.0 - 2.0 * (sq[0] + sq[1])  # R00: x axis, world x
+        s = 2.0 * (cross[0] + cross[1])  # R10: x axis, world y
+        v = vxy[0] * c + vxy[1] * s
+        return pose[0:2].copy(), np.arctan2(s, c), v, wz.copy()
 
 
 # ------------------------------------------------------------------------------- contacts
@@ -245,6 +285,7 @@ __all__ = [
     "CheckedStepper",
     "ContactSummary",
     "PhysicsError",
+    "PlanarReader",
     "contact_pairs",
     "planar_arrays",
     "planar_state",
