@@ -138,7 +138,8 @@ def rung_job(job: dict) -> dict:
         if scenario is not None:
             row["scenario"] = scenario.reports[k]
         episodes.append(row)
-    durations = [d for e in episodes for d in e.pop("move_durations")]
+    # Moves end on control ticks (20 ms): a millisecond keeps every duration and the JSON small.
+    durations = [round(d, 3) for e in episodes for d in e.pop("move_durations")]
     return {
         "rung": job["rung"],
         "tasks": tasks_per_episode(world),
@@ -320,9 +321,7 @@ def run_validation(cfg: ValidateConfig) -> dict:
     _plot(report, out / "move_durations.png")
     if cfg.video and len(rungs) > 1:
         report["video"] = film(cfg, layout, config, _filmed_rung(cfg, rungs), out / "episode.mp4")
-    write_text_atomic(
-        out / "report.json", json.dumps(report, indent=1, sort_keys=True, default=_plain) + "\n"
-    )
+    write_text_atomic(out / "report.json", json.dumps(report, sort_keys=True, default=_plain) + "\n")
     write_text_atomic(out / "report.md", markdown(report))
     report["out"] = str(out)
     return report
