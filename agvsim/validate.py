@@ -87,6 +87,7 @@ class Timeline(Hook):
         self.episodes[episode] = {
             "makespan_s": float(self._last[env]),
             "episode_s": float(self._now(world)[env]),
+            "tasks_created": float(world.queue.created[env]),  # inserted tasks count too
             "move_durations": [] if moves is None else [float(m) for m in moves()],
         }
 
@@ -186,7 +187,9 @@ def summarise(result: dict) -> dict[str, float]:
 
     static = [k for k in (eps[0] if eps else {}) if k.startswith("contacts_") and k != "contacts_agv"]
     out = {
-        "completion": 100.0 * mean("tasks_done") / max(result["tasks"], 1),
+        "completion": 100.0 * float(np.mean([e["tasks_done"] / max(e["tasks_created"], 1) for e in eps]))
+        if eps
+        else math.nan,
         "throughput": float(
             np.mean([3600.0 * e["tasks_done"] / e["episode_s"] for e in eps if e["episode_s"] > 0])
         )

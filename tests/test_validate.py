@@ -76,12 +76,13 @@ def test_a_scenario_is_replayed_in_every_rung(tmp_path):
             **{**SMALL, "episodes": 1},
             rungs=("lockstep",),
             out_dir=str(tmp_path),
-            scenario="training/scenarios/agv-failure.toml",
+            scenario="training/scenarios/combined.toml",
         )
     )
     for rung in ("grid", "lockstep"):
         s = rep["rungs"][rung]["summary"]
         assert s["tasks_lost"] == 0
+        assert 0 <= s["completion"] <= 100  # inserted tasks count in what there was to do
         assert rep["rungs"][rung]["episodes"][0]["scenario"]["applied"]
 
 
