@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 
 import pytest
 
+from agvsim.grid import GridConfig
 from agvsim.validate import RUNGS, SUMMARY, Thresholds, ValidateConfig, run_validation, verdict
 
 SMALL = dict(policy="shortest-path", layout="small", n_agvs=3, episodes=2, workers=1, video=False)
@@ -99,10 +101,28 @@ def test_bad_input_is_refused_before_anything_runs(tmp_path, changes, message):
     assert not any(tmp_path.iterdir())
 
 
-def test_the_ladder_is_in_order():
-    assert RUNGS[0] == "grid" and RUNGS.index("async") < RUNGS.index("async-reserve") < RUNGS.index(
-        "variation"
-    )
+def test_each_rung_builds_the_world_it_names():
+    """Each rung adds to the one below: async adds no reservation, async-reserve does, and every
+    noise rung runs on async-reserve with the rung's own seeded fidelity."""
+    from agvsim.grid import GridCore
+    from agvsim.layout import Layout
+    from agvsim.physics.asynchronous import AsyncPhysicsCore
+    from agvsim.physics.fidelity import RUNGS as FIDELITY
+    from agvsim.physics.world import PhysicsCore
+    from agvsim.validate import build_world
+
+    layout, config = Layout.preset("small"), GridConfig(n_agvs=2)
+    worlds = {rung: build_world(rung, layout, config, 3, seed=7) for rung in RUNGS}
+    assert type(worlds["grid"]) is GridCore and worlds["grid"].n_envs == 3
+    assert type(worlds["lockstep"]) is PhysicsCore and worlds["lockstep"].traffic_control
+    assert isinstance(worlds["async"], AsyncPhysicsCore) and worlds["async"].reservations is None
+    for rung in ("async-reserve", "sensor-noise", "actuator-noise", "variation"):
+        assert isinstance(worlds[rung], AsyncPhysicsCore) and worlds[rung].reservations is not None, rung
+    assert not worlds["async-reserve"].physics.fidelity.sensing
+    for rung in ("sensor-noise", "actuator-noise", "variation"):
+        assert worlds[rung].physics.fidelity == replace(FIDELITY[rung], seed=7), rung
+    with pytest.raises(ValueError, match="unknown rung"):
+        build_world("warp", layout, config, 1, seed=0)
 
 
 def test_asynchronous_rungs_report_their_own_figures(tmp_path):

@@ -22,7 +22,7 @@ import numpy as np
 
 from agvsim.atomic import write_text_atomic
 from agvsim.rl.config import load_config
-from agvsim.rl.experiment import ExperimentConfig, run_experiment
+from agvsim.rl.experiment import ExperimentConfig, converged_episodes, final_reward, run_experiment
 
 ROWS = Path(__file__).parent / "ablation"
 ORDER = (
@@ -130,20 +130,18 @@ def main() -> None:
                     int(r["target_met"]),
                     r["greedy"]["tasks_done"],
                     s["converged_episode"],
-                    f"{np.mean(r['rewards'][-50:]):.1f}",
+                    f"{final_reward(r):.1f}",
                     f"{r['greedy']['reward']:.1f}",
                     f"{s['wall_s']:.1f}",
                 ]
             )
         shares = [r["share_of_best"] for r in rs]
-        conv = [
-            r["summary"]["converged_episode"] for r in rs if r["summary"]["converged_episode"] is not None
-        ]
+        conv = converged_episodes(rs)
         md.append(
             f"| `{name}` | {what(path)} | {sum(r['target_met'] for r in rs)}/{len(rs)} "
             f"| {100 * np.mean(shares):.0f} % ({100 * min(shares):.0f} to {100 * max(shares):.0f} %) "
             f"| {len(conv)}/{len(rs)} | {f'{np.mean(conv):.0f}' if conv else '—'} "
-            f"| {np.mean([np.mean(r['rewards'][-50:]) for r in rs]):.0f} "
+            f"| {np.mean([final_reward(r) for r in rs]):.0f} "
             f"| {np.mean([r['summary']['wall_s'] for r in rs]):.0f} |"
         )
     Path(args.out_dir).mkdir(parents=True, exist_ok=True)

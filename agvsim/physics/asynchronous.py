@@ -331,8 +331,7 @@ class AsyncPhysicsCore(PhysicsCore):
         drv = self.driver
         target = drv.controller.target_cell
         pos = self.pos[0]
-        seen = drv.believed_cells()
-        cells = np.where(seen >= 0, seen, pos)
+        cells = self._seen_cells()
         new_pos = np.where(ended, cells, pos)
         reached = cells == target
         agv_contact = self._contacts[:, AGV_KIND] > 0
@@ -368,13 +367,8 @@ class AsyncPhysicsCore(PhysicsCore):
 
     def _observe(self):
         # Cells from the poses at this moment, for every AGV (there is no referee to agree with).
-        seen = self.driver.believed_cells()
-        cells = np.where(seen >= 0, seen, self.pos[0])
-        occupant = self.occupant.reshape(1, -1)
-        occupant[:] = -1
-        if self.execution.claims_occupy:
-            self._mark_claims(occupant[0])
-        occupant[0, cells] = np.arange(self.n_agvs)
+        cells = self._seen_cells()
+        self._occupy(cells, self._mark_claims if self.execution.claims_occupy else None)
         return GridCore._observe(self, cells[None])
 
     def _mark_claims(self, occupant: np.ndarray) -> None:

@@ -161,11 +161,23 @@ class PhysicsCore(GridCore):
         return blocked[None, :, 1:]
 
     def _observe(self):
-        # Cells come from poses; should two AGVs ever be pushed into one cell, both still count.
-        occupant = self.occupant.reshape(1, -1)
-        occupant[:] = -1
-        occupant[0, self.pos[0]] = np.arange(self.n_agvs)
+        self._occupy(self.pos[0])
         return super()._observe()
+
+    def _seen_cells(self) -> np.ndarray:
+        """``[N]`` the cell each AGV believes it is in (its current cell where the pose is off the grid)."""
+        seen = self.driver.believed_cells()
+        return np.where(seen >= 0, seen, self.pos[0])
+
+    def _occupy(self, cells: np.ndarray, claims=None) -> None:
+        """Rebuild the occupancy the observation reads from the AGVs' ``cells`` ``[N]`` (cells come
+        from poses; should two AGVs ever be pushed into one cell, both still count). ``claims``
+        first marks the cells AGVs hold besides their own (asynchronous execution)."""
+        occupant = self.occupant.reshape(-1)
+        occupant[:] = -1
+        if claims is not None:
+            claims(occupant)
+        occupant[cells] = np.arange(self.n_agvs)
 
     # ------------------------------------------------------------------ metrics
     def episode_metrics(self, envs=0) -> dict[str, np.ndarray]:

@@ -253,7 +253,7 @@ def results_table(results: list[dict]) -> tuple[str, str]:
         n, method, group, seed = _key(r)
         s = r["summary"]
         writer.writerow(
-            [n, method, group, seed, s["episodes"], f"{_final(r):.1f}", s["converged_episode"]]
+            [n, method, group, seed, s["episodes"], f"{final_reward(r):.1f}", s["converged_episode"]]
             + [s["converged_env_steps"], f"{r['best']['score']:.1f}", r["best"]["actor"]]
             + [f"{r['share_of_best']:.3f}", int(r["target_met"])]
             + [f"{r['greedy'][m]:.2f}" for m in metrics]
@@ -268,9 +268,9 @@ def results_table(results: list[dict]) -> tuple[str, str]:
         "|---|---|---|---|---|---|---|---|" + "---|" * len(shown) + "---|",
     ]
     for (n, method), rs in _cells(results):
-        finals = [_final(r) for r in rs]
+        finals = [final_reward(r) for r in rs]
         shares = [r["share_of_best"] for r in rs]
-        conv = _converged(rs)
+        conv = converged_episodes(rs)
         g = {m: _nanmean([r["greedy"][m] for r in rs]) for m in metrics}
         at = f"{np.mean(conv):.0f} ({min(conv)} to {max(conv)})" if conv else "—"
         md.append(
@@ -303,7 +303,7 @@ def group_table(results: list[dict]) -> str:
                 continue
             greedy = [r["greedy"]["reward"] for r in mine]
             shares = [r["share_of_best"] for r in mine]
-            conv = _converged(mine)
+            conv = converged_episodes(mine)
             row.append(
                 f"{np.mean(greedy):.0f}, {_pct(np.mean(shares))} ({_pct(min(shares))} to {_pct(max(shares))})"
             )
@@ -336,7 +336,7 @@ def verdict(results: list[dict]) -> str:
         cell = {m: [r for r in results if _key(r)[:2] == (n, m)] for m in ("lstm", "mlp")}
         if not all(cell.values()):
             continue
-        final = {m: np.mean([_final(r) for r in rs]) for m, rs in cell.items()}
+        final = {m: np.mean([final_reward(r) for r in rs]) for m, rs in cell.items()}
         greedy = {m: np.mean([r["greedy"]["reward"] for r in rs]) for m, rs in cell.items()}
         words = {_compare(final["lstm"], final["mlp"]), _compare(greedy["lstm"], greedy["mlp"])}
         word = words.pop() if len(words) == 1 else "mixed"
@@ -344,9 +344,9 @@ def verdict(results: list[dict]) -> str:
             f"- **{n} AGVs, claim 1 (PPO-LSTM gets higher rewards): {word}.** "
             f"Last-50-episode mean {final['lstm']:.1f} against {final['mlp']:.1f} for plain PPO; "
             f"greedy final policy {greedy['lstm']:.1f} against {greedy['mlp']:.1f} (runs: "
-            f"{_span([_final(r) for r in cell['lstm']])} against {_span([_final(r) for r in cell['mlp']])})."
+            f"{_span([final_reward(r) for r in cell['lstm']])} against {_span([final_reward(r) for r in cell['mlp']])})."
         )
-        conv = {m: _converged(rs) for m, rs in cell.items()}
+        conv = {m: converged_episodes(rs) for m, rs in cell.items()}
         rate = {m: f"{len(conv[m])}/{len(cell[m])}" for m in cell}
         if len(conv["lstm"]) != len(conv["mlp"]):
             word = "holds" if len(conv["lstm"]) > len(conv["mlp"]) else "does not hold"
@@ -378,12 +378,12 @@ def _cells(results: list[dict]) -> list[tuple[tuple[int, str], list[dict]]]:
     return sorted(by_cell.items())
 
 
-def _final(result: dict) -> float:
+def final_reward(result: dict) -> float:
     """Mean sum of rewards of the run's last 50 training episodes."""
     return float(np.mean(result["rewards"][-50:])) if result["rewards"] else float("nan")
 
 
-def _converged(results: list[dict]) -> list[int]:
+def converged_episodes(results: list[dict]) -> list[int]:
     return [
         r["summary"]["converged_episode"] for r in results if r["summary"]["converged_episode"] is not None
     ]
