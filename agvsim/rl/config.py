@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Literal
 
 from ..grid import GridConfig
+from ..grid.asynchronous import AsyncGridConfig
 from ..typed import FOLDER_NAME, ConfigError, check, is_folder_name, non_empty, read, setting
 
 
@@ -102,6 +103,21 @@ class TrainConfig:
     """Folder of run folders."""
     torch_threads: int = setting(1, ge=1)
     """Threads for torch; 1 keeps runs deterministic and lets runs go side by side."""
+    world: Literal["grid", "async-grid", "physics"] = "grid"
+    """Where the episodes run: ``grid`` (every AGV moves at once), ``async-grid`` (the grid with
+    random move durations and sensing noise, ``timing``: AGVs out of step, as in asynchronous
+    physics) or ``physics`` (asynchronous MuJoCo physics, ``execution``, one episode per env in
+    ``workers`` processes; slow: for fine-tuning a grid-trained checkpoint, see ``init``)."""
+    init: str | None = setting(None, test=non_empty, says="a checkpoint file")
+    """Start from this checkpoint's network weights (a fresh optimiser and run): fine-tuning a
+    grid-trained policy in ``async-grid`` or ``physics``. Its method, fleet size, network and
+    layout must be the run's."""
+    timing: AsyncGridConfig = field(default_factory=AsyncGridConfig)
+    """Move durations and sensing noise of the ``async-grid`` world."""
+    execution: Literal["async", "async-reserve"] = "async-reserve"
+    """Asynchronous execution of the ``physics`` world: the safety layer only, or plus cell reservation."""
+    workers: int = setting(2, ge=1)
+    """Processes that step the ``physics`` world's envs in parallel."""
     grid: GridConfig = field(default_factory=GridConfig)
     """The grid world (fleet size, episode length, masks, reward, tasks)."""
     ppo: PPOConfig = field(default_factory=PPOConfig)

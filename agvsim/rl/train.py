@@ -37,6 +37,7 @@ import torch
 from .. import tomlio
 from ..atomic import write_text_atomic
 from ..grid import GridCore
+from ..grid.asynchronous import AsyncGridCore
 from ..layout import PRESETS, Layout, resolve_layout
 from ..metrics import TRAINING_CSV
 from .checkpoint import (
@@ -50,7 +51,9 @@ from .checkpoint import (
     save_checkpoint,
 )
 from .config import TrainConfig, to_dict
+from .decisions import collect_decisions
 from .networks import ActorCritic
+from .physics_pool import PhysicsPool
 from .ppo import collect, update
 from .runlock import RunLock
 
@@ -66,6 +69,27 @@ class Convergence:
     episode: int | None = None
     env_steps: int | None = None
     rolling_mean: float | None = None
+
+
+def build_world(cfg: TrainConfig, layout: Layout):
+    """The world of ``cfg.world``: ``n_envs`` envs of the grid, the asynchronous grid or physics."""
+    if cfg.world == "async-grid":
+        return AsyncGridCore(layout, cfg.grid, n_envs=cfg.n_envs, timing=cfg.timing)
+    if cfg.world == "physics":
+        return PhysicsPool(layout, cfg)
+    return GridCore(layout, cfg.grid, n_envs=cfg.n_envs)
+
+
+def _initialise(net: ActorCritic, cfg: TrainConfig, layout: Layout) -> None:
+    """Load the weights of checkpoint ``cfg.init`` into ``net`` (``init``: fine-tuning)."""
+    data = load_checkpoint(cfg.init)
+    check_fits(data["config"], cfg, cfg.init)
+    if layout_sha256(data["layout"]) != layout_sha256(layout):
+        raise CheckpointError(
+            f"{cfg.init}: init checkpoint was trained on layout '{data['layout'].name}', "
+            f"the run uses '{layout.name}'"
+        )
+    load_weights(net, data["model"], cfg.init)
 
 
 def build_policy(cfg: TrainConfig, spec) -> ActorCritic:
@@ -119,11 +143,13 @@ class Trainer:
             )
         else:
             self.layout = fresh
-        self.core = GridCore(self.layout, cfg.grid, n_envs=cfg.n_envs)
+        self.core = build_world(cfg, self.layout)
         self.world_seed = cfg.seed if cfg.world_seed is None else cfg.world_seed
         self.core.rng = np.random.default_rng(self.world_seed)
         self.window = cfg.window if cfg.method == "lstm" else 1
         self.net = build_policy(cfg, self.core.spec)
+        if cfg.init is not None and saved is None:
+            _initialise(self.net, cfg, self.layout)
         # foreach: the multi-tensor Adam, the same steps bit for bit as the per-tensor loop (torch's
         # default on CPU) in a fifth of the small tensor operations.
         self.optimizer = torch.optim.Adam(self.net.parameters(), lr=cfg.ppo.lr, eps=1e-5, foreach=True)
@@ -151,7 +177,12 @@ class Trainer:
     def iterate(self) -> dict[str, float]:
         """One rollout (an episode in every env) and one PPO update."""
         task_seed = self.world_seed if self.cfg.fixed_tasks else None
-        rollout = collect(self.core, self.net, self.window, self.rng, task_seed=task_seed)
+        if self.cfg.world == "grid":
+            rollout = collect(self.core, self.net, self.window, self.rng, task_seed=task_seed)
+        elif self.cfg.world == "async-grid":
+            rollout = collect_decisions(self.core, self.net, self.window, self.rng, task_seed=task_seed)
+        else:
+            rollout = self.core.collect(self.net, self.window, self.rng, task_seed=task_seed)
         stats = update(self.net, self.optimizer, rollout, self.cfg.ppo, self.rng, self.window)
         self.last_update = stats
         self.iteration += 1
@@ -173,10 +204,16 @@ class Trainer:
             return self._train(progress, stop_after)
         finally:
             self._lock.release()
+            self._close_world()
 
     def close(self) -> None:
         """Release the run folder without training (``run`` releases it by itself)."""
         self._lock.release()
+        self._close_world()
+
+    def _close_world(self) -> None:
+        if isinstance(self.core, PhysicsPool):
+            self.core.close()
 
     def _train(self, progress: bool, stop_after: int | None) -> dict:
         from ..progress import progress as show_progress

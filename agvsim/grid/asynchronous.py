@@ -1,0 +1,209 @@
+"""The grid world with random move durations: AGVs out of step, as in asynchronous physics.
+
+A policy trained on :class:`~agvsim.grid.GridCore` has only ever seen every AGV move at once:
+in asynchronous physics (:class:`~agvsim.physics.asynchronous.AsyncPhysicsCore`) turning takes
+longer than driving straight, each AGV decides again when its own move ends, and a cell another
+AGV is entering or leaving looks occupied. :class:`AsyncGridCore` brings exactly these to the
+grid, at grid speed, so a policy can be trained (or fine-tuned) on them:
+
+- **Durations.** A step is one tick (the grid's step time). A move that drives takes
+  ``straight_steps`` ticks, plus ``turn_steps`` per quarter turn from the AGV's last direction of
+  travel, plus a random extra: each further tick with probability ``jitter`` (a geometric tail, as
+  the slow moves of physics have). A ``WAIT`` and a refused move take ``wait_steps``.
+- **Out of step.** :attr:`AsyncGridCore.ready` marks the AGVs whose move ended; only their entries
+  of the actions start moves, the others are ignored. A step's grid bookkeeping (reward terms,
+  counters, arrivals, tasks: the one implementation in :class:`~agvsim.grid.GridCore`, through its
+  ``_acting`` mask) counts only the AGVs whose move ended in it, each with the move it executed,
+  as asynchronous physics does. Each AGV gets ``max_steps`` decisions; the episode is truncated
+  once every AGV on duty has used them and its last move has ended.
+- **Claims.** A move is resolved when it starts, against every claimed cell: an AGV holds the cell
+  it left until its move ends and the cell it drives into from the start (the observation's
+  occupancy, like ``AsyncConfig.claims_occupy``), so nobody follows into a cell being left.
+  Several AGVs starting into one free cell: the grid's priority rule picks one.
+- **Sensing noise.** Each direction of each AGV's rangefinder reads "blocked" with probability
+  ``blocked_noise`` per decision (a false echo; the move stays allowed by the mask only if the
+  cell is free, as in physics where the mask comes from what the sensors see).
+
+Durations and noise come from per-env generators of their own (seeded from the episode seed), so
+an episode's start cells and tasks are those of the same seed on the plain grid.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..layout import Layout
+from ..moves import QUARTER_TURNS, Move
+from ..seeding import episode_seed
+from ..typed import check, setting
+from .config import GridConfig
+from .core import GridCore, StepResult
+from .lifecycle import IDLE
+
+_WAIT = int(Move.WAIT)
+_QUARTER_TURNS = QUARTER_TURNS.reshape(-1)
+
+
+@dataclass(frozen=True)
+class AsyncGridConfig:
+    """How long moves take in :class:`AsyncGridCore`, in ticks (grid steps), and how noisy sensing is.
+
+    The defaults follow what asynchronous physics measures on the paper warehouse (README
+    "Asynchronous execution"): a straight move about 2 s, a turn about 1 s more, a wait 1 s.
+    """
+
+    straight_steps: int = setting(2, ge=1)
+    """Ticks a move that drives straight on takes."""
+    turn_steps: int = setting(1, ge=0)
+    """Extra ticks per quarter turn from the AGV's last direction of travel (a reversal is two)."""
+    jitter: float = setting(0.25, ge=0, lt=1)
+    """Probability of each further tick of a driving move (a geometric tail)."""
+    wait_steps: int = setting(1, ge=1)
+    """Ticks a ``WAIT`` (or a refused move) takes."""
+    blocked_noise: float = setting(0.0, ge=0, le=1)
+    """Probability that a direction reads blocked although it is free (per AGV, direction and tick)."""
+    deadlock_steps: int = setting(20, ge=1)
+    """An AGV on duty that has not changed cell for this many ticks is deadlocked (physics: 20 s)."""
+
+    def __post_init__(self) -> None:
+        check(self)
+
+
+class AsyncGridCore(GridCore):
+    """Batched grid world whose AGVs move out of step (module docstring)."""
+
+    def __init__(
+        self,
+        layout: Layout,
+        config: GridConfig | None = None,
+        n_envs: int = 1,
+        timing: AsyncGridConfig | None = None,
+    ):
+        super().__init__(layout, config, n_envs)
+        self.timing = timing or AsyncGridConfig()
+        shape = self.pos.shape
+        self.ready = np.ones(shape, dtype=bool)
+        """``[E, N]`` AGVs whose next action :meth:`step` uses (their move has ended)."""
+        self.decisions = np.zeros(shape, dtype=np.int64)
+        self.ends_at = np.zeros(shape, dtype=np.int64)  # the tick each AGV's running move ends
+        self._chosen = np.zeros(shape, dtype=np.int64)  # the move each AGV executes
+        self._dest = np.zeros(shape, dtype=np.int64)  # the cell it ends in (its own, if not driving)
+        self._static_hit = np.zeros(shape, dtype=bool)
+        self._refused = np.zeros(shape, dtype=bool)
+        self._active = np.zeros(shape, dtype=bool)  # has a move running
+        self._still_since = np.zeros(shape, dtype=np.int64)  # tick of its last change of cell
+        self._deadlocked = np.zeros(shape, dtype=bool)
+        self.deadlocks = np.zeros(shape)
+        """``[E, N]`` stalls counted this episode (once per stall, as in asynchronous physics)."""
+        self._ending = np.zeros(shape, dtype=bool)
+        self.timing_rng = [np.random.default_rng() for _ in range(n_envs)]
+
+    # ------------------------------------------------------------------ episodes
+    def reset(self, seed=None, envs=None, replicate: bool = False, first_episode: int = 0):
+        envs = np.ones(self.n_envs, dtype=bool) if envs is None else np.asarray(envs)
+        idx = np.flatnonzero(envs)
+        if seed is not None and len(idx):
+            for e in idx[:1] if replicate else idx:
+                spawned = episode_seed(seed, first_episode + int(e)).spawn(1)[0]
+                self.timing_rng[e] = np.random.default_rng(spawned)
+            if replicate:
+                state = self.timing_rng[idx[0]].bit_generator.state
+                for e in idx[1:]:
+                    self.timing_rng[e] = np.random.default_rng()
+                    self.timing_rng[e].bit_generator.state = state
+        out = super().reset(seed=seed, envs=envs, replicate=replicate, first_episode=first_episode)
+        self.ready[envs] = True
+        self.decisions[envs] = 0
+        self.ends_at[envs] = 0
+        self._active[envs] = False
+        self._still_since[envs] = 0
+        self._deadlocked[envs] = False
+        self.deadlocks[envs] = 0
+        return out
+
+    def step(self, actions) -> StepResult:
+        """Start the ready AGVs' ``actions`` ``[E, N]``, advance one tick, then count the AGVs
+        whose move ended in it. Returns the grid's :class:`~agvsim.grid.core.StepResult`."""
+        a = self._check_actions(actions)
+        running = ~self.ended[:, None]
+        start = self.ready & running
+        self._begin(start, np.where(self.frozen, _WAIT, a))
+        now = self.t[:, None] + 1
+        self._ending = self._active & running & (self.ends_at <= now)
+        self._active &= ~self._ending
+        self._acting = self._ending
+        before = self.pos
+        try:
+            result = GridCore.step(self, self._chosen.copy())
+        finally:
+            self._acting = None
+        self.ready = self._ending & ((self.decisions < self.config.max_steps) | self.frozen)
+        self._watch_deadlocks(before)
+        return result
+
+    def _watch_deadlocks(self, before: np.ndarray) -> None:
+        """Count the AGVs on duty that have just spent ``deadlock_steps`` ticks on one cell."""
+        fresh = (self.pos != before) | (self.phase == IDLE) | self.frozen
+        self._still_since[fresh] = self.t[:, None].repeat(self.n_agvs, 1)[fresh]
+        self._deadlocked &= ~fresh
+        stuck = ~self._deadlocked & (self.t[:, None] - self._still_since >= self.timing.deadlock_steps)
+        self.deadlocks += stuck
+        self._deadlocked |= stuck
+
+    def _begin(self, start: np.ndarray, a: np.ndarray) -> None:
+        """Resolve the moves ``a`` of the AGVs of mask ``start`` against every claimed cell, claim
+        the cells of those that drive and draw how long each takes."""
+        if not start.any():
+            return
+        a = np.where(start, a, _WAIT)
+        waited = a == _WAIT
+        dest, moving, static_hit = self._plan(a, waited)
+        refused = self._resolve(self.pos, dest, moving)
+        claimed = self.occupant[dest + self._cell_offset] >= 0
+        refused |= moving & claimed  # nobody enters a cell held by an AGV that is leaving it
+        drives = moving & ~refused
+        self.occupant[(dest + self._cell_offset)[drives]] = self._agent_id[drives]
+        ticks = np.full(a.shape, self.timing.wait_steps, dtype=np.int64)
+        turns = _QUARTER_TURNS[self.last_dir * len(Move) + a]
+        ticks[drives] = self.timing.straight_steps + self.timing.turn_steps * turns[drives]
+        if self.timing.jitter > 0:
+            ticks += drives * self._extra_ticks()
+        self._chosen[start], self._dest[start] = a[start], np.where(drives, dest, self.pos)[start]
+        self._static_hit[start], self._refused[start] = static_hit[start], refused[start]
+        self.ends_at[start] = (self.t[:, None] + ticks)[start]
+        self._active |= start
+        self.decisions += start & ~self.frozen
+
+    def _extra_ticks(self) -> np.ndarray:
+        """``[E, N]`` geometric extra ticks (failures before the first success), per env generator."""
+        p = 1.0 - self.timing.jitter
+        return np.stack([g.geometric(p, self.n_agvs) - 1 for g in self.timing_rng])
+
+    # ------------------------------------------------------------------ GridCore hooks
+    def _move(self, a: np.ndarray, waited: np.ndarray):
+        end = self._ending
+        new_pos = np.where(end, self._dest, self.pos)
+        moved = end & (new_pos != self.pos)
+        return new_pos, moved, end & self._static_hit, end & self._refused
+
+    def _out_of_steps(self) -> np.ndarray:
+        spent = (self.decisions >= self.config.max_steps) & ~self._active
+        return (spent | self.frozen).all(axis=1)
+
+    def _sensed_blocked(self) -> np.ndarray | None:
+        p = self.timing.blocked_noise
+        if p <= 0:
+            return None
+        return np.stack([g.random((self.n_agvs, 4)) < p for g in self.timing_rng])
+
+    def episode_metrics(self, envs) -> dict[str, np.ndarray]:
+        out = super().episode_metrics(envs)
+        envs = np.atleast_1d(envs)
+        out["decisions"] = self.decisions[envs].sum(axis=1).astype(np.float64)
+        out["deadlocks"] = self.deadlocks[envs].sum(axis=1)
+        return out
+
+
+__all__ = ["AsyncGridConfig", "AsyncGridCore"]

@@ -1,0 +1,97 @@
+"""Training episodes in asynchronous physics, one per env, stepped in parallel processes.
+
+A physics world simulates one warehouse (:class:`~agvsim.physics.asynchronous.AsyncPhysicsCore`)
+and is hundreds of times slower than the grid, so ``agvsim train --world physics`` runs each
+iteration's ``n_envs`` episodes as jobs on a pool of ``workers`` processes that lives as long as
+the run. Each process builds its world and network once, loads the weights the job carries and
+plays its episode with :func:`agvsim.rl.decisions.collect_decisions`; the rollouts are joined in
+env order. Env ``e`` plays episode ``e`` of the iteration's batch seed and samples its moves from
+its own generator (seeded from the job), so the result does not depend on the number of processes.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
+import torch
+
+from ..grid import GridCore
+from ..layout import Layout
+from ..seeding import next_seed
+from .decisions import collect_decisions, join
+from .ppo import Rollout
+
+_CACHE: dict = {}  # per worker process: the world and network of the run it serves
+
+
+class PhysicsPool:
+    """The ``physics`` training world: ``n_envs`` asynchronous physics episodes per rollout."""
+
+    def __init__(self, layout: Layout, cfg):
+        self.layout, self.cfg = layout, cfg
+        self.n_envs, self.n_agvs = cfg.n_envs, cfg.grid.n_agvs
+        self.spec = GridCore(layout, cfg.grid, n_envs=1).spec
+        self.rng = np.random.default_rng()
+        """Draws each rollout's batch seed (restored by a resumed run, as the grid's is)."""
+        self._pool = None
+        if cfg.workers > 1 and cfg.n_envs > 1:
+            context = multiprocessing.get_context("spawn")
+            self._pool = ProcessPoolExecutor(max_workers=min(cfg.workers, cfg.n_envs), mp_context=context)
+
+    def collect(
+        self, net, window_len: int, rng: np.random.Generator, task_seed: int | None = None
+    ) -> Rollout:
+        """One episode in each env with the weights of ``net``, sampled moves drawn from ``rng``."""
+        seed = next_seed(self.rng) if task_seed is None else None
+        draws = next_seed(rng)
+        state = {k: v.detach().clone() for k, v in net.state_dict().items()}
+        jobs = [
+            {
+                "layout": self.layout,
+                "cfg": self.cfg,
+                "state": state,
+                "window": window_len,
+                "seed": seed,
+                "task_seed": task_seed,
+                "episode": e,
+                "draws": (draws, e),
+            }
+            for e in range(self.n_envs)
+        ]
+        if self._pool is None:
+            return join([physics_episode(job) for job in jobs])
+        return join(list(self._pool.map(physics_episode, jobs)))
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None
+
+
+def physics_episode(job: dict) -> Rollout:
+    """Play one training episode in asynchronous physics (top level, so that processes can pickle it)."""
+    from ..episode import make_world
+    from .train import build_policy
+
+    cfg = job["cfg"]
+    key = id(cfg) if multiprocessing.parent_process() is None else "run"
+    if _CACHE.get("key") != key:
+        torch.set_num_threads(cfg.torch_threads)
+        world = make_world("physics", job["layout"], cfg.grid, execution=cfg.execution)
+        _CACHE.update(key=key, world=world, net=build_policy(cfg, world.spec))
+    world, net = _CACHE["world"], _CACHE["net"]
+    net.load_state_dict(job["state"])
+    return collect_decisions(
+        world,
+        net,
+        job["window"],
+        np.random.default_rng(job["draws"]),
+        task_seed=job["task_seed"],
+        seed=job["seed"],
+        first_episode=job["episode"],
+    )
+
+
+__all__ = ["PhysicsPool", "physics_episode"]
