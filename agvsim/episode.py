@@ -53,7 +53,7 @@ __all__ = [
     "tasks_per_episode",
 ]
 
-World = Literal["grid", "physics"]
+World = Literal["grid", "async-grid", "physics"]
 
 
 def _read_only(array: np.ndarray) -> np.ndarray:
@@ -273,6 +273,33 @@ class EpisodeTrace:
     contacts: np.ndarray | None = None
     """Physics: ``[T, N, kinds]`` physics ticks in contact during each step, by
     ``agvsim.physics.index.CONTACT_KINDS``."""
+    targets: np.ndarray | None = None
+    """``[T + 1, N]`` cell each AGV was heading for (its own cell when idle); with ``phases``,
+    ``kinds``, ``failed``, ``done`` and ``io_open``, what a frame of the episode shows, so a saved
+    trace can be drawn (:mod:`agvsim.render.trace_replay`) without simulating again."""
+    phases: np.ndarray | None = None
+    """``[T + 1, N]`` leg of each AGV's task (``agvsim.grid.lifecycle`` IDLE, LEG1, LEG2, PARK)."""
+    kinds: np.ndarray | None = None
+    """``[T + 1, N]`` kind of each AGV's task (``agvsim.tasks`` INBOUND, OUTBOUND)."""
+    failed: np.ndarray | None = None
+    """``[T + 1, N]`` AGVs broken down."""
+    done: np.ndarray | None = None
+    """``[T + 1, N]`` AGVs finished (episode mode)."""
+    io_open: np.ndarray | None = None
+    """``[T + 1, n_io]`` which I/O points were open."""
+    times: np.ndarray | None = None
+    """Physics: ``[T + 1]`` simulated seconds since the episode began."""
+
+
+_STATE = {
+    "targets": lambda world: world.target,
+    "phases": lambda world: world.phase,
+    "kinds": lambda world: world.task["kind"],
+    "failed": lambda world: world.failed,
+    "done": lambda world: world.done,
+    "io_open": lambda world: world.io_open,
+}
+"""The per-step world state a trace records for drawing, by :class:`EpisodeTrace` field."""
 
 
 class _Tracer(Hook):
@@ -286,6 +313,8 @@ class _Tracer(Hook):
         self.cells, self.moves, self.events = [world.pos.copy()], [], [[] for _ in episodes]
         self.physics = hasattr(world, "driver")
         self.poses, self.contacts = ([_poses(world)], []) if self.physics else (None, None)
+        self.state = {name: [get(world).copy()] for name, get in _STATE.items()}
+        self.times = [clock(world)] if self.physics else None
         self.before = _event_state(world)
 
     def on_step(self, world, actions, result, running):
@@ -294,6 +323,9 @@ class _Tracer(Hook):
         if self.physics:
             self.poses.append(_poses(world))
             self.contacts.append(world.last_report.contact_ticks.copy())
+            self.times.append(clock(world))
+        for name, get in _STATE.items():
+            self.state[name].append(get(world).copy())
         now = _event_state(world)
         for kind, new, old in zip(EVENTS, now, self.before, strict=True):
             e, i = np.nonzero((new > old) & running[:, None])
@@ -308,6 +340,8 @@ class _Tracer(Hook):
             events=self.events[env],
             poses=np.stack(self.poses) if self.physics else None,
             contacts=(np.stack(self.contacts) if self.contacts else None) if self.physics else None,
+            times=np.stack(self.times)[:, env] if self.physics else None,
+            **{name: np.stack(states)[:, env] for name, states in self.state.items()},
         )
 
 
@@ -347,6 +381,7 @@ def run_episodes(
     hooks: Sequence[Hook] = (),
     trace: bool = False,
     task_seed: int | None = None,
+    first_episode: int = 0,
 ) -> Episodes:
     """Play ``episodes`` seeded episodes of ``world`` with ``actor``; returns their metrics.
 
@@ -362,12 +397,18 @@ def run_episodes(
         task_seed: every episode starts the same fixed task set, episode 0 of ``task_seed``
             (what a run with ``fixed_tasks`` trained on), while the actor's generators still
             come from ``(seed, k)``.
+        first_episode: play episodes ``first_episode .. first_episode + episodes - 1`` of ``seed``
+            (one share of a longer run, e.g. a process's chunk): each gets the world seed, actor
+            generator and hook episode number it has in the full run, so the shares' metrics,
+            in order, are the full run's. ``metrics[j]`` is episode ``first_episode + j``.
 
     ``success`` is 1 when every task of the episode was delivered (episode mode) and NaN in
     lifelong mode, where tasks never run out.
     """
     if not _is_int(episodes) or episodes < 1:
         raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
+    if not _is_int(first_episode) or first_episode < 0:
+        raise ValueError(f"first_episode must be an integer >= 0, got {first_episode!r}")
     if getattr(world, "autoreset", False):
         raise ValueError("run_episodes needs a world without autoreset (it resets each batch itself)")
     stop = stop or Stop()
@@ -376,8 +417,9 @@ def run_episodes(
     hooks = [*hooks, *([tracer] if tracer is not None else [])]
     view = FleetView(world)
     n_envs = world.n_envs
-    metrics: list[dict[str, float] | None] = [None] * episodes
-    for first in range(0, episodes, n_envs):
+    end = first_episode + episodes
+    metrics: dict[int, dict[str, float]] = {}  # by episode number
+    for first in range(first_episode, end, n_envs):
         ks = np.arange(first, first + n_envs)
         if task_seed is None:
             obs, mask = world.reset(seed=seed, first_episode=first)
@@ -386,7 +428,7 @@ def run_episodes(
         actor.reset(view, actor_rngs(seed, ks.tolist()))
         for hook in hooks:
             hook.on_reset(world, ks)
-        running = ks < episodes  # a last batch's spare envs play along, unrecorded
+        running = ks < end  # a last batch's spare envs play along, unrecorded
         running = _end(world, running, stop.reached(world), ks, metrics, hooks)
         while running.any():
             actions = actor.act(obs, mask, view)
@@ -396,8 +438,9 @@ def run_episodes(
                 hook.on_step(world, actions, result, running)
             over = result.terminated | result.truncated | stop.reached(world)
             running = _end(world, running, over, ks, metrics, hooks)
-    traces = None if tracer is None else [tracer.traces[k] for k in range(episodes)]
-    return Episodes(metrics, traces)
+    played = range(first_episode, end)
+    traces = None if tracer is None else [tracer.traces[k] for k in played]
+    return Episodes([metrics[k] for k in played], traces)
 
 
 def _end(world, running, over, ks, metrics, hooks) -> np.ndarray:
@@ -431,13 +474,18 @@ safety layer and the policy's masks) and ``async-reserve`` (that plus cell reser
 def make_world(
     world: World, layout: Layout, config, episodes: int = 1, physics=None, execution: str = "lockstep"
 ):
-    """A world for :func:`run_episodes`: ``grid`` (``episodes`` envs, one batch) or ``physics``
-    (one env; ``physics`` is its :class:`~agvsim.physics.config.PhysicsConfig`, ``execution`` one
-    of :data:`EXECUTIONS`, or an :class:`~agvsim.physics.asynchronous.AsyncConfig`)."""
+    """A world for :func:`run_episodes`: ``grid`` (``episodes`` envs, one batch), ``async-grid``
+    (the same with random move durations, :class:`~agvsim.grid.asynchronous.AsyncGridCore`) or
+    ``physics`` (one env; ``physics`` is its :class:`~agvsim.physics.config.PhysicsConfig`,
+    ``execution`` one of :data:`EXECUTIONS`, or an :class:`~agvsim.physics.asynchronous.AsyncConfig`)."""
     if world == "grid":
         from .grid import GridCore
 
         return GridCore(layout, config, n_envs=episodes)
+    if world == "async-grid":
+        from .grid.asynchronous import AsyncGridCore
+
+        return AsyncGridCore(layout, config, n_envs=episodes)
     if world == "physics":
         if execution == "lockstep":
             from .physics.world import PhysicsCore
@@ -450,4 +498,4 @@ def make_world(
                 raise ValueError(f"execution must be one of {', '.join(EXECUTIONS)}, got {execution!r}")
             execution = AsyncConfig(safety="reservation" if execution == "async-reserve" else "local")
         return AsyncPhysicsCore(layout, config, physics, execution)
-    raise ValueError(f"world must be 'grid' or 'physics', got {world!r}")
+    raise ValueError(f"world must be 'grid', 'async-grid' or 'physics', got {world!r}")

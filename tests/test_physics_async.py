@@ -216,3 +216,20 @@ def test_the_protective_field_stops_two_agvs_converging_on_a_junction_from_the_s
         if field:
             assert m["safety_stops"][0] >= 1 and core.give_ups.sum() >= 1
     assert contacts[False] > 0 and contacts[True] == 0  # the ray ahead alone lets them collide
+
+
+def test_a_reused_world_starts_each_episode_as_a_fresh_one_does():
+    """The first observation of an episode must not see the claims of the last episode's moves."""
+    from agvsim.episode import make_world
+    from agvsim.grid import GridConfig
+    from agvsim.layout import resolve_layout
+
+    layout, cfg = resolve_layout("small"), GridConfig(n_agvs=2, max_steps=3)
+    used = make_world("physics", layout, cfg, execution="async-reserve")
+    used.reset(seed=77)
+    used.step(np.array([[3, 1]]))  # moves still running when the episode is cut short
+    first = used.reset(seed=77, first_episode=1)
+    new = make_world("physics", layout, cfg, execution="async-reserve")
+    fresh = new.reset(seed=77, first_episode=1)
+    assert np.array_equal(first[0], fresh[0]) and np.array_equal(first[1], fresh[1])
+    assert np.array_equal(used.occupant, new.occupant)  # what every observation of the episode reads

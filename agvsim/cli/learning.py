@@ -44,7 +44,8 @@ def evaluate(
     n_agvs: int = N_AGVS,
     max_steps: int = 50,
     lifelong: bool = False,
-    world: Literal["grid", "physics"] = "grid",
+    world: Literal["grid", "async-grid", "physics"] = "grid",
+    save_trace: Path | None = None,
     json: bool = False,
 ) -> None:
     """Evaluate a checkpoint (greedy and sampled) or a policy on seeded task sets: route metrics.
@@ -61,7 +62,8 @@ def evaluate(
         n_agvs: AGVs (with --policy).
         max_steps: Steps per episode (with --policy).
         lifelong: AGVs keep taking new tasks (with --policy).
-        world: grid, or physics (MuJoCo; slower).
+        world: grid, async-grid (random move durations: AGVs out of step), or physics (MuJoCo; slower).
+        save_trace: Also save episode 0 (greedy with --checkpoint) to this .npz file, for render --trace.
         json: Print the means per mode and every episode's metrics as JSON instead of a table.
     """
     from ..actors import resolve_actor
@@ -76,6 +78,7 @@ def evaluate(
     name = one_actor(policy, checkpoint, default=None)
     if checkpoint is not None:
         cfg, net, lay = load_trained(checkpoint)
+        grid = cfg.grid
         task_seed = (cfg.seed if cfg.world_seed is None else cfg.world_seed) if fixed else None
         runs = evaluate_policy(
             cfg, net, episodes=episodes, seed=seed, task_seed=task_seed, layout=lay, world=world
@@ -90,6 +93,12 @@ def evaluate(
         about = {"policy": name, "layout": lay.name, "n_agvs": n_agvs}
         title = f"{name}: {n_agvs} AGVs, layout {lay.name}"
     means = {mode: summarise_runs(results) for mode, results in runs.items()}
+    if save_trace is not None:
+        if checkpoint is not None:
+            from ..rl.actor import CheckpointActor
+
+            actor = CheckpointActor.load(checkpoint, greedy=True)
+        about["trace"] = str(_save_episode_trace(save_trace, actor, lay, grid, seed, task_seed, world))
     if json:
         print_json(
             {
@@ -106,6 +115,24 @@ def evaluate(
     title += f", {episodes} episodes, seed {seed}{', fixed task set' if fixed else ''}, {world} world"
     rows = [(label(key), *(format_metric(key, m[key]) for m in means.values())) for key in ROUTE_METRICS]
     console.print(table(title, ("metric", *means), rows))
+    if save_trace is not None:
+        print(f"trace of episode 0 ({actor.name}) saved to {save_trace}")
+
+
+def _save_episode_trace(
+    path: Path, actor, layout, grid, seed: int, task_seed: int | None, world: str
+) -> Path:
+    """Play episode 0 of ``seed`` again, recording it (the seed rule makes it the evaluated one), and save it."""
+    from ..episode import make_world, run_episodes
+    from ..traces import save_trace
+
+    played = run_episodes(
+        make_world(world, layout, grid), actor, 1, seed=seed, task_seed=task_seed, trace=True
+    )
+    return save_trace(
+        path, played.traces[0], layout=layout, config=grid, world=world, actor=actor.name, seed=seed,
+        episode=0, metrics=played.metrics[0],
+    )  # fmt: skip
 
 
 EXPERIMENT_HELP = (

@@ -33,6 +33,7 @@ def render(
     out: Path | None = None,
     gif: bool = False,
     shadows: bool = False,
+    trace: Path | None = None,
     quiet: bool = False,
     json: bool = False,
 ) -> None:
@@ -62,6 +63,7 @@ def render(
         out: Output file (.mp4 or .gif); default renders/<world>-rollout.mp4.
         gif: Also write a GIF beside the MP4.
         shadows: Render shadows (slower).
+        trace: Draw a saved trace (agvsim evaluate --save-trace) instead of simulating (--world grid: as grid).
         quiet: No progress.
         json: Print what was written (and the episode's metrics) as JSON instead of a table.
     """
@@ -73,6 +75,22 @@ def render(
     )  # fmt: skip
     if width % 16 or height % 16:
         raise UsageError(f"--width and --height must be multiples of 16, got {width}x{height}")
+    if trace is not None:
+        given = {
+            "--layout": layout != "paper", "--n-agvs": n_agvs != N_AGVS, "--checkpoint": checkpoint is not None,
+            "--policy": policy is not None, "--max-steps": max_steps != 50, "--lifelong": lifelong,
+            "--seed": seed != 0,
+        }  # fmt: skip
+        if any(given.values()):
+            flags = ", ".join(flag for flag, on in given.items() if on)
+            raise UsageError(f"--trace replays a saved episode: {flags} cannot be given with it")
+        result = _render_trace(
+            trace, world, out, camera=camera, follow_agv=follow_agv, width=width, height=height, fps=fps,
+            speed=speed, steps=steps, video_seconds=video_seconds, tasks=tasks, gif=gif, shadows=shadows,
+            progress=not quiet,
+        )  # fmt: skip
+        print_pairs("render" if json else f"render {result.pop('path')}", result, as_json=json)
+        return
     if not 0 <= follow_agv < n_agvs and checkpoint is None:
         raise UsageError(f"--follow-agv must be an AGV from 0 to {n_agvs - 1}, got {follow_agv}")
     name = one_actor(policy, checkpoint)
@@ -109,6 +127,38 @@ def render(
         print_pairs(
             f"render {result['path']}", {k: v for k, v in result.items() if k != "path"}, as_json=False
         )
+
+
+def _render_trace(trace: Path, world: str, out: Path | None, *, fps, **options) -> dict:
+    """Draw a saved trace: the grid raster for grid traces and ``--world grid``, else a physics replay."""
+    if world != "grid":
+        from ..render.egl import ensure_egl
+
+        ensure_egl()  # before the trace's physics config imports mujoco
+    from ..traces import load_trace
+
+    saved = load_trace(trace)
+    kind = "grid" if world == "grid" or saved.world == "grid" else world
+    if saved.world == "grid" and world == "side-by-side":
+        raise UsageError(f"{trace}: a grid trace has no physics to show side by side (drop --world)")
+    if not 0 <= options["follow_agv"] < saved.config.n_agvs:
+        raise UsageError(
+            f"--follow-agv must be an AGV from 0 to {saved.config.n_agvs - 1} of the trace, "
+            f"got {options['follow_agv']}"
+        )
+    out = out or Path("renders") / f"{kind}-trace.mp4"
+    names = ("steps", "video_seconds", "tasks", "gif", "progress", "width", "height")
+    common = {k: options[k] for k in names}
+    if kind == "grid":
+        from ..render.trace_replay import render_grid_trace
+
+        return render_grid_trace(saved, out, fps=fps or 8, **common)
+    from ..render.trace_replay import render_physics_trace
+
+    return render_physics_trace(
+        saved, out, fps=fps or 20, camera=options["camera"], follow_agv=options["follow_agv"],
+        side_by_side=kind == "side-by-side", speed=options["speed"], shadows=options["shadows"], **common,
+    )  # fmt: skip
 
 
 def bench_render(

@@ -191,7 +191,7 @@ class AsyncPhysicsCore(PhysicsCore):
 
     # ------------------------------------------------------------------ episodes
     def reset(self, seed: int | None = None, envs=None, replicate: bool = False, first_episode: int = 0):
-        obs = super().reset(seed=seed, envs=envs, replicate=replicate, first_episode=first_episode)
+        super().reset(seed=seed, envs=envs, replicate=replicate, first_episode=first_episode)
         self.ready[:] = True
         self.decisions[:] = 0
         self.moves = []
@@ -209,7 +209,8 @@ class AsyncPhysicsCore(PhysicsCore):
         self.driver.controller.speed_limit = np.full(self.n_agvs, np.inf)
         if self.reservations is not None:
             self.reservations.reset(self.pos[0])
-        return obs
+        # Observed once everything is reset: the claims of the last episode's moves are gone.
+        return self._observe()
 
     def step(self, actions):
         """Start the ready AGVs' ``actions`` ``[1, N]``, run physics until a move ends, then count
@@ -300,7 +301,7 @@ class AsyncPhysicsCore(PhysicsCore):
         if res is None:
             return none, none
         target = self.driver.controller.target_cell
-        res.release(np.column_stack([run.state[0], run.state[1]]), target)
+        res.release(run.xy.T if run.xy is not None else np.column_stack(run.state[:2]), target)
         if self._wants.any():
             waiting_before = self._wants.copy()
             self._wants &= ~res.request(self._wants, target)
@@ -317,9 +318,10 @@ class AsyncPhysicsCore(PhysicsCore):
         dx, dy = x - self._anchor[:, 0], y - self._anchor[:, 1]
         on_duty = (self.phase[0] != IDLE) & ~self.frozen[0]
         fresh = (dx * dx + dy * dy > self.execution.still_m**2) | ~on_duty
-        if fresh.any():
-            self._anchor[fresh, 0], self._anchor[fresh, 1] = x[fresh], y[fresh]
-            self._still_since[fresh] = now
+        if fresh.any():  # masked copies: the per-tick cost of fancy indexing without its gathers
+            np.copyto(self._anchor[:, 0], x, where=fresh)
+            np.copyto(self._anchor[:, 1], y, where=fresh)
+            np.copyto(self._still_since, now, where=fresh)
             self._deadlocked &= ~fresh
         stuck = on_duty & ~self._deadlocked & (now - self._still_since >= self.execution.deadlock_s - _EPS)
         if stuck.any():

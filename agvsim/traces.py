@@ -1,0 +1,343 @@
+"""Saved episode traces: one ``.npz`` file that ``agvsim render --trace`` draws without simulating.
+
+An engineer who saw a deadlock in ``agvsim evaluate`` wants to watch that very episode, not a new
+simulation that may differ (another machine, another build, a policy file that has moved on). So
+:func:`save_trace` writes everything a replay needs into one file: the
+:class:`~agvsim.episode.EpisodeTrace` arrays, and a JSON header with the warehouse itself (its
+data and sha256, as a checkpoint embeds it: :func:`agvsim.rl.checkpoint.layout_record`), the
+:class:`~agvsim.grid.GridConfig`, the world (grid or physics, how physics executed moves and its
+:class:`~agvsim.physics.config.PhysicsConfig`), the actor's name, the seed and episode index, the
+step time and the episode's metrics. :func:`load_trace` checks all of it and returns a
+:class:`SavedTrace`; whatever is wrong is one :class:`TraceError` line naming the file.
+
+The file is a zip of ``.npy`` arrays that ``numpy.load`` reads, written here rather than by
+``numpy.savez`` because that stamps each member with the wall-clock time: here every member has a
+fixed date, so the same trace always gives the same bytes. It is written atomically.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from .atomic import write_atomic
+from .episode import EVENTS, EXECUTIONS, EpisodeTrace
+from .grid import GridConfig
+from .layout import Layout, layout_from_dict
+from .typed import read
+
+if TYPE_CHECKING:
+    from .physics.config import PhysicsConfig
+
+FORMAT = "agvsim-trace"
+VERSION = 1
+HEADER = "header"
+"""The member holding the JSON header (UTF-8 bytes as a ``uint8`` array)."""
+WORLDS = ("grid", "physics")
+
+_DATE = (1980, 1, 1, 0, 0, 0)  # the earliest date a zip can hold: no wall clock in the file
+_STATE = ("targets", "phases", "kinds", "failed", "done", "io_open")
+_ARRAYS = ("cells", "moves", "events", *_STATE, "poses", "contacts", "times")
+_REQUIRED = ("cells", "moves", "events", *_STATE)
+_PHYSICS_REQUIRED = ("poses", "times")
+
+
+class TraceError(ValueError):
+    """A trace file that cannot be used: missing, foreign, from another version, or inconsistent."""
+
+
+@dataclass(frozen=True)
+class SavedTrace:
+    """A trace as :func:`load_trace` returns it: the episode and everything needed to draw it."""
+
+    trace: EpisodeTrace
+    layout: Layout
+    config: GridConfig
+    world: str
+    """``grid`` or ``physics``."""
+    execution: str | None
+    """How the physics world executed moves (:data:`agvsim.episode.EXECUTIONS`); None for grid."""
+    physics: PhysicsConfig | None
+    """The :class:`~agvsim.physics.config.PhysicsConfig` of a physics trace; None for grid."""
+    actor: str
+    seed: int
+    episode: int
+    step_time: float
+    """Seconds one grid step stands for (cell size over speed)."""
+    metrics: dict[str, float]
+    path: Path | None = None
+
+    @property
+    def steps(self) -> int:
+        """Steps the episode took (``T``)."""
+        return len(self.trace.moves)
+
+
+# ---------------------------------------------------------------------- save
+def save_trace(
+    path: str | Path,
+    trace: EpisodeTrace,
+    *,
+    layout: Layout,
+    config: GridConfig,
+    world: str,
+    actor: str,
+    seed: int,
+    episode: int = 0,
+    step_time: float | None = None,
+    execution: str | None = None,
+    physics=None,
+    metrics: dict[str, float] | None = None,
+) -> Path:
+    """Write ``trace`` and what it came from to ``path`` (one ``.npz`` file), atomically.
+
+    Args:
+        path: the file to write (its folder is created).
+        trace: an episode recorded with ``run_episodes(..., trace=True)``.
+        layout, config: the warehouse and grid world it ran in.
+        world: ``grid`` or ``physics``; a physics trace needs ``poses`` and ``times``.
+        actor: the name of what chose the moves (shown by ``agvsim render``).
+        seed, episode: which episode of which seed it was (the seed rule).
+        step_time: seconds per grid step (default ``config.cell_size / config.speed``).
+        execution: physics only: ``lockstep`` (the default), ``async`` or ``async-reserve``.
+        physics: physics only: its ``PhysicsConfig`` (default ``PhysicsConfig()``).
+        metrics: the episode's metrics, as the runner reported them.
+
+    Raises:
+        ValueError: the trace lacks arrays the file needs or they disagree (one line).
+    """
+    from .rl.checkpoint import layout_record
+    from .rl.config import to_dict
+
+    if world not in WORLDS:
+        raise ValueError(f"trace world must be one of {', '.join(WORLDS)}, got {world!r}")
+    if world == "physics":
+        from .physics.config import PhysicsConfig
+
+        execution = execution or "lockstep"
+        physics = physics or PhysicsConfig()
+    elif execution is not None or physics is not None:
+        raise ValueError("a grid trace has no physics execution or physics config")
+    header = {
+        "format": FORMAT,
+        "version": VERSION,
+        "world": world,
+        "execution": execution,
+        "physics": None if physics is None else to_dict(physics),
+        "actor": str(actor),
+        "seed": int(seed),
+        "episode": int(episode),
+        "step_time": float(config.cell_size / config.speed if step_time is None else step_time),
+        "metrics": {k: _json_number(v) for k, v in (metrics or {}).items()},
+        "config": to_dict(config),
+        "layout": layout_record(layout),
+    }
+    arrays = _arrays(trace)
+    _check(arrays, header, layout, config, f"trace of {actor!r}", ValueError)
+    text = json.dumps(header, sort_keys=True, separators=(",", ":"), ensure_ascii=False, allow_nan=False)
+    members = {HEADER: np.frombuffer(text.encode(), dtype=np.uint8), **arrays}
+    buffer = io.BytesIO()
+    with zipfile.ZipFile(buffer, "w", compression=zipfile.ZIP_DEFLATED) as archive:
+        for name, array in members.items():
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=_DATE)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = 0o644 << 16
+            member = io.BytesIO()
+            np.lib.format.write_array(member, np.ascontiguousarray(array), allow_pickle=False)
+            archive.writestr(info, member.getvalue())
+    return write_atomic(path, lambda f: f.write(buffer.getvalue()))
+
+
+def _json_number(value) -> float | None:
+    """A metric as JSON can hold it: NaN (no delivery time, lifelong success) becomes null."""
+    value = float(value)
+    return value if math.isfinite(value) else None
+
+
+def _arrays(trace: EpisodeTrace) -> dict[str, np.ndarray]:
+    """The trace's arrays by member name (events as ``[E, 3]`` step, AGV, index into EVENTS)."""
+    events = np.array(
+        [(step, agv, EVENTS.index(kind)) for step, agv, kind in trace.events], dtype=np.int64
+    ).reshape(-1, 3)
+    out = {"events": events}
+    for name in _ARRAYS:
+        value = events if name == "events" else getattr(trace, name)
+        if value is not None:
+            out[name] = np.asarray(value)
+    return out
+
+
+# ---------------------------------------------------------------------- load
+def load_trace(path: str | Path) -> SavedTrace:
+    """Read and check a trace written by :func:`save_trace`; one-line :class:`TraceError` otherwise."""
+    path = Path(path)
+    members = _read(path)
+    header = _header(members, path)
+    layout = _layout(header, path)
+    config = _config(header, path)
+    physics = None
+    if header["world"] == "physics":
+        from .physics.config import PhysicsConfig
+
+        physics = _typed(PhysicsConfig, header["physics"], path, "physics")
+    arrays = {name: members[name] for name in _ARRAYS if name in members}
+    _check(arrays, header, layout, config, str(path), TraceError)
+    events = [(int(s), int(a), EVENTS[int(k)]) for s, a, k in arrays.pop("events").tolist()]
+    trace = EpisodeTrace(events=events, **arrays)
+    metrics = {k: math.nan if v is None else float(v) for k, v in header["metrics"].items()}
+    return SavedTrace(
+        trace=trace,
+        layout=layout,
+        config=config,
+        world=header["world"],
+        execution=header["execution"],
+        physics=physics,
+        actor=header["actor"],
+        seed=header["seed"],
+        episode=header["episode"],
+        step_time=header["step_time"],
+        metrics=metrics,
+        path=path,
+    )
+
+
+def _read(path: Path) -> dict[str, np.ndarray]:
+    if not path.is_file():
+        raise TraceError(f"{path}: trace file not found")
+    try:
+        raw = path.read_bytes()
+    except OSError as err:
+        raise TraceError(f"{path}: cannot read trace: {err.strerror or err}") from None
+    if not zipfile.is_zipfile(io.BytesIO(raw)):
+        raise TraceError(f"{path}: not an agvsim trace (not an .npz file)")
+    try:
+        with np.load(io.BytesIO(raw), allow_pickle=False) as npz:
+            return {name: npz[name] for name in npz.files}
+    except Exception as err:  # zipfile, zlib and numpy raise many kinds for damaged bytes
+        raise TraceError(f"{path}: damaged trace file ({type(err).__name__}: {err})") from None
+
+
+_HEADER_FIELDS = {
+    "world": str,
+    "actor": str,
+    "seed": int,
+    "episode": int,
+    "step_time": (int, float),
+    "metrics": dict,
+    "config": dict,
+    "layout": dict,
+}
+
+
+def _header(members: dict, path: Path) -> dict:
+    raw = members.get(HEADER)
+    try:
+        header = json.loads(raw.tobytes().decode()) if raw is not None and raw.dtype == np.uint8 else None
+    except (UnicodeDecodeError, ValueError):
+        header = None
+    if not isinstance(header, dict) or header.get("format") != FORMAT:
+        raise TraceError(f"{path}: not an agvsim trace (no '{FORMAT}' header)")
+    if header.get("version") != VERSION:
+        raise TraceError(f"{path}: trace version {header.get('version')!r} is not {VERSION}")
+    for key, kind in _HEADER_FIELDS.items():
+        value = header.get(key)
+        if not isinstance(value, kind) or isinstance(value, bool):
+            raise TraceError(f"{path}: trace header field '{key}' is missing or of the wrong type")
+    if header["world"] not in WORLDS:
+        raise TraceError(f"{path}: trace world {header['world']!r} is not one of {', '.join(WORLDS)}")
+    if header["world"] == "physics" and header.get("execution") not in EXECUTIONS:
+        raise TraceError(
+            f"{path}: trace execution {header.get('execution')!r} is not one of {', '.join(EXECUTIONS)}"
+        )
+    return header
+
+
+def _layout(header: dict, path: Path) -> Layout:
+    from .rl.checkpoint import layout_sha256
+
+    record = header["layout"]
+    if not isinstance(record.get("data"), dict) or not isinstance(record.get("sha256"), str):
+        raise TraceError(f"{path}: trace header field 'layout' needs 'data' and 'sha256'")
+    try:
+        layout = layout_from_dict(record["data"], source=f"{path} layout")
+    except (ValueError, TypeError) as err:
+        raise TraceError(str(err).splitlines()[0]) from None
+    if layout_sha256(layout) != record["sha256"]:
+        raise TraceError(f"{path}: embedded layout does not match its sha256 (damaged or edited)")
+    return layout
+
+
+def _config(header: dict, path: Path) -> GridConfig:
+    return _typed(GridConfig, header["config"], path, "config")
+
+
+def _typed(cls, data, path: Path, field: str):
+    if not isinstance(data, dict):
+        raise TraceError(f"{path}: trace header field '{field}' is missing or not a table")
+    try:
+        return read(cls, data, f"{path} {field}")
+    except (ValueError, TypeError) as err:
+        raise TraceError(str(err).splitlines()[0]) from None
+
+
+# ---------------------------------------------------------------------- consistency
+def _check(arrays: dict, header: dict, layout: Layout, config: GridConfig, where: str, error) -> None:
+    """Every array the file needs, with shapes, types and values that agree with each other."""
+    physics = header["world"] == "physics"
+    for name in (*_REQUIRED, *(_PHYSICS_REQUIRED if physics else ())):
+        if name not in arrays:
+            raise error(f"{where}: trace has no '{name}' array")
+    n, n_io = config.n_agvs, len(layout.io_points)
+    cells = arrays["cells"]
+    if cells.ndim != 2 or cells.shape[1] != n or len(cells) < 1:
+        raise error(f"{where}: trace 'cells' has shape {cells.shape}, expected [T + 1, {n}] ({n} AGVs)")
+    steps = len(cells) - 1
+    expected = {
+        "moves": ((steps, n), "i"),
+        "events": ((None, 3), "i"),
+        "targets": ((steps + 1, n), "i"),
+        "phases": ((steps + 1, n), "i"),
+        "kinds": ((steps + 1, n), "i"),
+        "failed": ((steps + 1, n), "b"),
+        "done": ((steps + 1, n), "b"),
+        "io_open": ((steps + 1, n_io), "b"),
+        "poses": ((steps + 1, n, 3), "f"),
+        "contacts": ((steps, n, None), "i"),
+        "times": ((steps + 1,), "f"),
+    }
+    if cells.dtype.kind not in "iu":
+        raise error(f"{where}: trace 'cells' holds {cells.dtype}, expected integers")
+    for name, (shape, kind) in expected.items():
+        if name not in arrays:
+            continue
+        a = arrays[name]
+        fits = a.ndim == len(shape) and all(s is None or s == d for s, d in zip(shape, a.shape, strict=False))
+        if not fits:
+            want = "[" + ", ".join("*" if s is None else str(s) for s in shape) + "]"
+            raise error(f"{where}: trace '{name}' has shape {a.shape}, expected {want} ({steps} steps)")
+        if a.dtype.kind not in {"i": "iu", "b": "b", "f": "fiu"}[kind]:
+            raise error(f"{where}: trace '{name}' holds {a.dtype}, expected {_KINDS[kind]}")
+    for name in ("cells", "targets"):
+        bad = arrays[name][(arrays[name] < 0) | (arrays[name] >= layout.n_cells)]
+        if len(bad):
+            raise error(f"{where}: trace '{name}' holds cell {int(bad[0])}, outside 0..{layout.n_cells - 1}")
+    events = arrays["events"]
+    if len(events) and not (
+        ((events[:, 0] >= 1) & (events[:, 0] <= steps)).all()
+        and ((events[:, 1] >= 0) & (events[:, 1] < n)).all()
+        and ((events[:, 2] >= 0) & (events[:, 2] < len(EVENTS))).all()
+    ):
+        raise error(f"{where}: trace 'events' names a step, AGV or kind outside the episode")
+
+
+_KINDS = {"i": "integers", "b": "booleans", "f": "numbers"}
+
+
+__all__ = ["FORMAT", "VERSION", "SavedTrace", "TraceError", "load_trace", "save_trace"]
