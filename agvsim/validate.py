@@ -4,6 +4,8 @@ The same actor (a checkpoint, ``shortest-path`` or any planner), the same seeded
 the same disruption scenario run on a ladder of worlds, each rung on top of the last:
 
 1. ``grid``: the grid world, the reference every other rung is compared with;
+   ``async-grid``: the grid with random move durations, AGVs out of step
+   (:mod:`agvsim.grid.asynchronous`): asynchrony without physics, at grid speed;
 2. ``lockstep``: physics in macro-steps, every move refereed by the grid's conflict rule;
 3. ``async``: asynchronous execution, each AGV asking for its next move when its own move ends,
    no referee, only each AGV's local safety layer (and the policy's masks);
@@ -13,7 +15,11 @@ the same disruption scenario run on a ladder of worlds, each rung on top of the 
 7. ``variation``: plus per-AGV mass, payload, friction and motor-limit spread.
 
 Every rung runs through the one episode runner (:func:`agvsim.episode.run_episodes`), so an
-actor is validated exactly as it is evaluated; rungs run in parallel processes. Per rung the
+actor is validated exactly as it is evaluated. Episodes run in parallel processes: each physics
+rung's episodes are cut into chunks (:func:`plan_jobs`), one job each, slowest rungs first so the
+pool finishes together, and each rung's chunks are merged back in episode order
+(:func:`merge_chunks`); episode ``k`` is episode ``k`` of the seed in whichever chunk it is
+played, so the report is the same byte for byte whatever the chunks and workers. Per rung the
 report gives task completion, throughput (tasks per hour of simulated time), makespan, path
 length, waits, turns, delivery time (the grid's estimate beside the time measured), conflicts,
 contacts by kind, minimum clearance, safety stops, deadlocks, macro-step timeouts and the
@@ -36,8 +42,19 @@ from .episode import Hook, clock, make_world, run_episodes, tasks_per_episode
 from .grid import GridConfig
 from .typed import check, setting
 
-RUNGS = ("grid", "lockstep", "async", "async-reserve", "sensor-noise", "actuator-noise", "variation")
+RUNGS = (
+    "grid",
+    "async-grid",
+    "lockstep",
+    "async",
+    "async-reserve",
+    "sensor-noise",
+    "actuator-noise",
+    "variation",
+)
 """The fidelity ladder, lowest first (see the module docstring)."""
+BATCHED_RUNGS = ("grid", "async-grid")
+"""Rungs played in one batched grid world (one job each, every episode at once)."""
 NOISE_RUNGS = ("sensor-noise", "actuator-noise", "variation")
 """Rungs that add :mod:`agvsim.physics.fidelity` noise on top of ``async-reserve``."""
 
@@ -93,11 +110,11 @@ class Timeline(Hook):
 
 
 def build_world(rung: str, layout, config: GridConfig, episodes: int, seed: int, physics=None):
-    """The world of ``rung`` (grid: ``episodes`` envs at once; physics: one env)."""
+    """The world of ``rung`` (the grid rungs: ``episodes`` envs at once; physics: one env)."""
     if rung not in RUNGS:
         raise ValueError(f"unknown rung {rung!r}: expected one of {', '.join(RUNGS)}")
-    if rung == "grid":
-        return make_world("grid", layout, config, episodes)
+    if rung in BATCHED_RUNGS:
+        return make_world(rung, layout, config, episodes)
     from .physics.config import PhysicsConfig
 
     physics = physics or PhysicsConfig()
@@ -114,7 +131,8 @@ def build_world(rung: str, layout, config: GridConfig, episodes: int, seed: int,
 
 
 def rung_job(job: dict) -> dict:
-    """Play the episodes of one rung; top level so that process pools can pickle it."""
+    """Play episodes ``first .. first + episodes - 1`` of one rung (a chunk, or all of them);
+    top level so that process pools can pickle it."""
     from .actors import resolve_actor
     from .layout import resolve_layout
 
@@ -122,6 +140,7 @@ def rung_job(job: dict) -> dict:
     act, layout, config = resolve_actor(
         job["policy"], job["checkpoint"], resolve_layout(job["layout"]), config
     )
+    first = job.get("first", 0)
     world = build_world(job["rung"], layout, config, job["episodes"], job["seed"])
     timeline = Timeline()
     hooks: list[Hook] = [timeline]
@@ -131,9 +150,11 @@ def rung_job(job: dict) -> dict:
 
         scenario = ScenarioHook(job["scenario"])
         hooks.append(scenario)
-    metrics = run_episodes(world, act, job["episodes"], seed=job["seed"], hooks=hooks).metrics
+    metrics = run_episodes(
+        world, act, job["episodes"], seed=job["seed"], hooks=hooks, first_episode=first
+    ).metrics
     episodes = []
-    for k, m in enumerate(metrics):
+    for k, m in enumerate(metrics, start=first):
         row = dict(m)
         row.update(timeline.episodes[k])
         if scenario is not None:
@@ -143,10 +164,50 @@ def rung_job(job: dict) -> dict:
     durations = [round(d, 3) for e in episodes for d in e.pop("move_durations")]
     return {
         "rung": job["rung"],
+        "first": first,
         "tasks": tasks_per_episode(world),
         "episodes": episodes,
         "move_durations": durations,
     }
+
+
+_SLOWEST_FIRST = (*RUNGS[:0:-1], "grid")
+"""The order jobs start in: the highest physics rungs (the slowest) first, the batched grid last."""
+
+
+def chunk_size(episodes: int, workers: int, chunk: int | None = None) -> int:
+    """Episodes per physics job: ``chunk``, or ``ceil(episodes / (2 workers))`` so that every
+    rung gives each worker about two jobs to balance the pool with."""
+    return chunk if chunk is not None else max(1, math.ceil(episodes / (2 * workers)))
+
+
+def plan_jobs(job: dict, rungs: Sequence[str], chunk: int) -> list[dict]:
+    """The jobs of a validation: ``job`` (every rung's common fields, ``episodes`` the total) per
+    rung and chunk of ``chunk`` episodes, slowest rungs first. The grid rung stays one job: it
+    plays all its episodes in one batched world (and so does ``async-grid``)."""
+    jobs = []
+    for rung in sorted(rungs, key=_SLOWEST_FIRST.index):
+        size = job["episodes"] if rung in BATCHED_RUNGS else chunk
+        for first in range(0, job["episodes"], size):
+            jobs.append({**job, "rung": rung, "first": first, "episodes": min(size, job["episodes"] - first)})
+    return jobs
+
+
+def merge_chunks(results: Sequence[dict], rungs: Sequence[str]) -> list[dict]:
+    """One result per rung of ``rungs`` (in that order) from the :func:`rung_job` results of its
+    chunks: episodes and move durations concatenated in episode order, as one job would give."""
+    merged = []
+    for rung in rungs:
+        parts = sorted((r for r in results if r["rung"] == rung), key=lambda r: r["first"])
+        merged.append(
+            {
+                "rung": rung,
+                "tasks": parts[0]["tasks"],
+                "episodes": [e for p in parts for e in p["episodes"]],
+                "move_durations": [d for p in parts for d in p["move_durations"]],
+            }
+        )
+    return merged
 
 
 # ---------------------------------------------------------------------- summarising
@@ -257,9 +318,14 @@ class ValidateConfig:
     name: str | None = None
     out_dir: str = "renders/validate"
     workers: int = setting(2, ge=1)
+    chunk: int | None = setting(None, ge=1)
+    """Episodes per physics job (None: :func:`chunk_size`'s default for ``workers``)."""
     video: bool = True
     video_rung: str = "async-reserve"
     thresholds: Thresholds = field(default_factory=Thresholds)
+
+    def __post_init__(self):
+        check(self)
 
 
 def run_validation(cfg: ValidateConfig) -> dict:
@@ -282,20 +348,17 @@ def run_validation(cfg: ValidateConfig) -> dict:
         None if cfg.checkpoint else GridConfig(n_agvs=cfg.n_agvs),
     )
     name = cfg.name or (Path(cfg.checkpoint).stem if cfg.checkpoint else cfg.policy or "random")
-    jobs = [
-        {
-            "rung": rung,
-            "policy": cfg.policy,
-            "checkpoint": cfg.checkpoint,
-            "layout": layout if cfg.checkpoint else cfg.layout,
-            "config": config,
-            "episodes": cfg.episodes,
-            "seed": cfg.seed,
-            "scenario": cfg.scenario,
-        }
-        for rung in rungs
-    ]
-    results = make_executor("local", cfg.workers).map(rung_job, jobs)
+    common = {
+        "policy": cfg.policy,
+        "checkpoint": cfg.checkpoint,
+        "layout": layout if cfg.checkpoint else cfg.layout,
+        "config": config,
+        "episodes": cfg.episodes,
+        "seed": cfg.seed,
+        "scenario": cfg.scenario,
+    }
+    jobs = plan_jobs(common, rungs, chunk_size(cfg.episodes, cfg.workers, cfg.chunk))
+    results = merge_chunks(make_executor("local", cfg.workers).map(rung_job, jobs), rungs)
     summaries = {r["rung"]: summarise(r) for r in results}
     grid = summaries["grid"]
     verdicts = {rung: verdict(s, grid, cfg.thresholds) for rung, s in summaries.items() if rung != "grid"}
@@ -322,8 +385,9 @@ def run_validation(cfg: ValidateConfig) -> dict:
     out = Path(cfg.out_dir) / name
     out.mkdir(parents=True, exist_ok=True)
     _plot(report, out / "move_durations.png")
-    if cfg.video and len(rungs) > 1:
-        report["video"] = film(cfg, layout, config, _filmed_rung(cfg, rungs), out / "episode.mp4")
+    physics = [rung for rung in rungs if rung not in BATCHED_RUNGS]
+    if cfg.video and physics:
+        report["video"] = film(cfg, layout, config, _filmed_rung(cfg, physics), out / "episode.mp4")
     write_text_atomic(out / "report.json", json.dumps(report, sort_keys=True, default=_plain) + "\n")
     write_text_atomic(out / "report.md", markdown(report))
     report["out"] = str(out)
@@ -331,7 +395,7 @@ def run_validation(cfg: ValidateConfig) -> dict:
 
 
 def _filmed_rung(cfg: ValidateConfig, rungs: Sequence[str]) -> str:
-    """``cfg.video_rung`` when it was run, else the highest rung that was."""
+    """``cfg.video_rung`` when it was run, else the highest of the physics ``rungs`` that were."""
     return cfg.video_rung if cfg.video_rung in rungs else rungs[-1]
 
 
@@ -430,4 +494,13 @@ def _plot(report: dict, path: Path) -> None:
     write_atomic(path, lambda f: f.write(buffer.getvalue()))
 
 
-__all__: Sequence[str] = ("RUNGS", "Thresholds", "Timeline", "ValidateConfig", "run_validation")
+__all__: Sequence[str] = (
+    "RUNGS",
+    "Thresholds",
+    "Timeline",
+    "ValidateConfig",
+    "chunk_size",
+    "merge_chunks",
+    "plan_jobs",
+    "run_validation",
+)

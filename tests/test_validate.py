@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import replace
+from pathlib import Path
 
 import pytest
 
@@ -105,6 +106,7 @@ def test_each_rung_builds_the_world_it_names():
     """Each rung adds to the one below: async adds no reservation, async-reserve does, and every
     noise rung runs on async-reserve with the rung's own seeded fidelity."""
     from agvsim.grid import GridCore
+    from agvsim.grid.asynchronous import AsyncGridCore
     from agvsim.layout import Layout
     from agvsim.physics.asynchronous import AsyncPhysicsCore
     from agvsim.physics.fidelity import RUNGS as FIDELITY
@@ -114,6 +116,7 @@ def test_each_rung_builds_the_world_it_names():
     layout, config = Layout.preset("small"), GridConfig(n_agvs=2)
     worlds = {rung: build_world(rung, layout, config, 3, seed=7) for rung in RUNGS}
     assert type(worlds["grid"]) is GridCore and worlds["grid"].n_envs == 3
+    assert type(worlds["async-grid"]) is AsyncGridCore and worlds["async-grid"].n_envs == 3
     assert type(worlds["lockstep"]) is PhysicsCore and worlds["lockstep"].traffic_control
     assert isinstance(worlds["async"], AsyncPhysicsCore) and worlds["async"].reservations is None
     for rung in ("async-reserve", "sensor-noise", "actuator-noise", "variation"):
@@ -145,3 +148,82 @@ def test_the_command_needs_an_actor(capsys):
 
     assert main(["validate"]) == 2
     assert "validate needs --checkpoint F" in capsys.readouterr().err
+
+
+def test_chunked_episodes_give_the_unchunked_report_byte_for_byte(tmp_path):
+    """Episode k is episode k of the seed in whichever job plays it: chunks of one episode (the
+    noise rung's fidelity reseeded per episode) merge back into the very report that one job
+    per rung writes."""
+    from pathlib import Path
+
+    from agvsim.validate import chunk_size, plan_jobs
+
+    runs = {}
+    for chunk in (2, 1):
+        cfg = ValidateConfig(
+            **{**SMALL, "n_agvs": 2, "seed": 1},  # seed 1: two short episodes
+            rungs=("actuator-noise",),
+            chunk=chunk,
+            name=f"chunk{chunk}",
+            out_dir=str(tmp_path),
+        )
+        rep = run_validation(cfg)
+        runs[chunk] = (rep, Path(rep.pop("out")))
+    (whole, a), (split, b) = runs[2], runs[1]
+    assert len(split["rungs"]["actuator-noise"]["episodes"]) == 2
+    assert json.dumps(split, sort_keys=True) == json.dumps(whole, sort_keys=True)
+    for name in ("report.json", "report.md"):
+        assert (a / name).read_bytes() == (b / name).read_bytes(), name
+    # The plan: physics chunks first (highest rung first), the batched grid one job.
+    jobs = plan_jobs({"episodes": 5}, ("grid", "async", "variation"), chunk_size(5, workers=2))
+    assert [(j["rung"], j["first"], j["episodes"]) for j in jobs] == [
+        ("variation", 0, 2),
+        ("variation", 2, 2),
+        ("variation", 4, 1),
+        ("async", 0, 2),
+        ("async", 2, 2),
+        ("async", 4, 1),
+        ("grid", 0, 5),
+    ]
+
+
+@pytest.mark.parametrize("world", ["grid", "async"])
+def test_run_episodes_from_a_first_episode_replays_the_tail_of_a_full_run(world):
+    """Episode 1 played on its own is episode 1 of the full run: the same
+    metrics, moves and cells, and hooks (a timeline, a scenario) see the full run's numbers."""
+    import numpy as np
+
+    from agvsim.actors import resolve_actor
+    from agvsim.episode import run_episodes
+    from agvsim.layout import Layout
+    from agvsim.scenarios import ScenarioHook
+    from agvsim.validate import Timeline, build_world
+
+    layout, config = Layout.preset("small"), GridConfig(n_agvs=2, max_steps=20)
+    act, layout, config = resolve_actor("random", None, layout, config)
+
+    def play(episodes, first):
+        hooks = [Timeline(), ScenarioHook("training/scenarios/combined.toml")]
+        w = build_world(world, layout, config, episodes, seed=3)
+        out = run_episodes(w, act, episodes, seed=3, hooks=hooks, first_episode=first, trace=True)
+        return out, hooks[0].episodes, hooks[1].reports
+
+    full, full_times, full_reports = play(2, 0)
+    tail, tail_times, tail_reports = play(1, 1)
+    assert json.dumps(tail.metrics) == json.dumps(full.metrics[1:])  # NaN-safe equality
+    assert json.dumps(tail_times) == json.dumps({1: full_times[1]})
+    assert tail_reports == {1: full_reports[1]}
+    for a, b in zip(tail.traces, full.traces[1:], strict=True):
+        assert np.array_equal(a.moves, b.moves) and np.array_equal(a.cells, b.cells)
+    assert not np.array_equal(full.traces[0].moves, full.traces[1].moves)  # the episodes differ
+    with pytest.raises(ValueError, match="first_episode must be an integer >= 0"):
+        run_episodes(build_world(world, layout, config, 1, seed=3), act, 1, first_episode=-1)
+
+
+def test_the_asynchronous_grid_rung_counts_deadlocks_and_films_nothing(tmp_path):
+    asked = {**SMALL, "video": True}  # asked for, but there is no physics rung to film
+    report = run_validation(ValidateConfig(**asked, rungs=("async-grid",), out_dir=str(tmp_path)))
+    assert list(report["rungs"]) == ["grid", "async-grid"]
+    summary = report["rungs"]["async-grid"]["summary"]
+    assert summary["deadlocks"] >= 0 and summary["completion"] >= 0  # measured, not NaN
+    assert "video" not in report and not (Path(report["out"]) / "episode.mp4").exists()

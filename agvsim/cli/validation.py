@@ -20,6 +20,7 @@ def validate(
     name: str | None = None,
     out_dir: Path = Path("renders/validate"),
     workers: int = 2,
+    chunk: int | None = None,
     video: bool = True,
     max_agv_contacts: float = 0.0,
     max_shelf_contacts: float = 0.0,
@@ -46,7 +47,8 @@ def validate(
         n_agvs: AGVs (with --policy).
         name: Report folder name (default: the checkpoint's file name or the policy).
         out_dir: Where report folders go.
-        workers: Rungs run at once in separate processes.
+        workers: Processes playing chunks of episodes at once (the same report for any number).
+        chunk: Episodes per job of a physics rung (default: episodes / (2 x workers), rounded up).
         video: Also film one episode of the highest asynchronous rung, grid cells beside physics.
         max_agv_contacts: Most AGV-AGV contact ticks per episode for a rung to transfer.
         max_shelf_contacts: Most AGV-shelf contact ticks per episode for a rung to transfer.
@@ -56,7 +58,7 @@ def validate(
     """
     from ..validate import RUNGS, Thresholds, ValidateConfig, run_validation
 
-    positive(episodes=episodes, n_agvs=n_agvs, workers=workers)
+    positive(episodes=episodes, n_agvs=n_agvs, workers=workers, chunk=chunk)
     if checkpoint is None and policy is None:
         raise UsageError("validate needs --checkpoint F (a trained policy) or --policy NAME")
     one_actor(policy, checkpoint, default=None)
@@ -72,6 +74,7 @@ def validate(
         name=name,
         out_dir=str(out_dir),
         workers=workers,
+        chunk=chunk,
         video=video,
         thresholds=Thresholds(max_agv_contacts, max_shelf_contacts, max_deadlocks, completion_points),
     )

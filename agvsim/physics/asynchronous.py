@@ -191,14 +191,18 @@ class AsyncPhysicsCore(PhysicsCore):
 
     # ------------------------------------------------------------------ episodes
     def reset(self, seed: int | None = None, envs=None, replicate: bool = False, first_episode: int = 0):
-        super().reset(seed=seed, envs=envs, replicate=replicate, first_episode=first_episode)
+        # Before the first observation: no move runs and no token is held (the claims the
+        # observation reads must not be the last episode's).
+        self._active[:] = False
+        self._wants[:] = False
+        if self.reservations is not None:
+            self.reservations.clear()
+        obs = super().reset(seed=seed, envs=envs, replicate=replicate, first_episode=first_episode)
         self.ready[:] = True
         self.decisions[:] = 0
         self.moves = []
         for value in self.events.values():
             value[:] = 0
-        self._active[:] = False
-        self._wants[:] = False
         self._touching[:] = False
         self._deadlocked[:] = False
         self._stalled_since[:] = np.nan
@@ -208,9 +212,8 @@ class AsyncPhysicsCore(PhysicsCore):
         self.safety.reset()
         self.driver.controller.speed_limit = np.full(self.n_agvs, np.inf)
         if self.reservations is not None:
-            self.reservations.reset(self.pos[0])
-        # Observed once everything is reset: the claims of the last episode's moves are gone.
-        return self._observe()
+            self.reservations.reset(self.pos[0])  # its own cell: the observation has it occupied
+        return obs
 
     def step(self, actions):
         """Start the ready AGVs' ``actions`` ``[1, N]``, run physics until a move ends, then count

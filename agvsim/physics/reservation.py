@@ -41,9 +41,13 @@ class ReservationTable:
         self._r2 = footprint_radius**2
         self._agv = np.arange(n_agvs)
 
+    def clear(self) -> None:
+        """Nobody holds a token."""
+        self.holder[:] = -1
+
     def reset(self, cells: np.ndarray) -> None:
         """Every AGV holds the token of the cell it starts on, and nothing else."""
-        self.holder[:] = -1
+        self.clear()
         self.holder[np.asarray(cells, dtype=np.int64)] = self._agv
 
     def request(self, wanting: np.ndarray, cells: np.ndarray) -> np.ndarray:

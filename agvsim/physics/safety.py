@@ -55,8 +55,12 @@ class SafetyLayer:
         self._front = 0.5 * agv.chassis_length
         self._radius = agv.footprint_radius
         self._lane = 0.5 * agv.chassis_width + field_margin + agv.footprint_radius  # centre offsets
-        self._self = np.eye(n_agvs, dtype=bool)
-        self._yields = np.tri(n_agvs, k=-1, dtype=bool)  # [i, j]: i > j, so i brakes for j's prediction
+        # [share, i, j]: whom AGV i brakes for, at each share of AGV j's stopping distance: every
+        # other AGV where it is (share 0); j's prediction only when i > j (i yields to j).
+        yields = np.tri(n_agvs, k=-1, dtype=bool)
+        self._sees = np.stack([~np.eye(n_agvs, dtype=bool), yields, yields])
+        self._shares = np.array([0.0, 0.5, 1.0])[:, None]
+        self._radius2 = self._radius**2
         self.stopped = np.zeros(n_agvs, dtype=bool)
         """``[n]`` AGVs the layer holds at a standstill now (their move wants to drive on)."""
 
@@ -83,17 +87,17 @@ class SafetyLayer:
         sign = np.where(v_cmd >= 0, 1.0, -1.0)
         fx, fy = np.cos(yaw) * sign, np.sin(yaw) * sign  # [n] direction of travel
         stopping = v_cmd * v_cmd / self._two_brake + np.abs(v_cmd) * self._period
-        free = np.full(len(x), np.inf)
-        for k, share in enumerate((0.0, 0.5, 1.0)):
-            px, py = x + fx * stopping * share, y + fy * stopping * share  # [n] AGV j, predicted
-            dx, dy = px[None, :] - x[:, None], py[None, :] - y[:, None]  # [n, n] AGV j seen from AGV i
-            along = dx * fx[:, None] + dy * fy[:, None]
-            side = np.abs(dx * fy[:, None] - dy * fx[:, None])
-            inside = (side < self._lane) & (along > 0) & (self._yields if k else ~self._self)
-            # From the front face to the circle's nearest point inside the corridor.
-            overlap = np.maximum(side - self._lane + self._radius, 0.0)
-            reach = np.sqrt(np.maximum(self._radius**2 - overlap * overlap, 0.0))
-            free = np.minimum(free, np.where(inside, along - self._front - reach, np.inf).min(axis=1))
+        # All three shares at once, [share, i, j]: AGV j (predicted) seen from AGV i.
+        px, py = x + fx * stopping * self._shares, y + fy * stopping * self._shares  # [share, j]
+        dx, dy = px[:, None, :] - x[:, None], py[:, None, :] - y[:, None]
+        fx, fy = fx[:, None], fy[:, None]
+        along = dx * fx + dy * fy
+        side = np.abs(dx * fy - dy * fx)
+        inside = (side < self._lane) & (along > 0) & self._sees
+        # From the front face to the circle's nearest point inside the corridor.
+        overlap = np.maximum(side - self._lane + self._radius, 0.0)
+        reach = np.sqrt(np.maximum(self._radius2 - overlap * overlap, 0.0))
+        free = np.where(inside, along - self._front - reach, np.inf).min(axis=(0, 2))
         return self._braking(np.maximum(free, 0.0), v_cmd)
 
     def _braking(self, ahead: np.ndarray, v_cmd: np.ndarray) -> np.ndarray:
