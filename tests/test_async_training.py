@@ -104,6 +104,21 @@ def test_an_agv_that_waits_on_duty_is_counted_deadlocked_once():
     assert world.episode_metrics(0)["deadlocks"][0] == on_duty.sum()
 
 
+def test_neither_a_long_drive_nor_a_spent_decision_budget_is_a_deadlock():
+    world = AsyncGridCore(
+        resolve_layout("small"),
+        GridConfig(n_agvs=2, max_steps=3),
+        timing=AsyncGridConfig(straight_steps=30, jitter=0.0, deadlock_steps=5),
+    )
+    world.reset(seed=0)
+    drive = _free_move(world, 1)
+    for tick in range(25):  # AGV 0 waits out its 3 decisions, AGV 1 is 30 ticks into one move
+        world.step(np.array([[Move.WAIT, drive if tick == 0 else Move.WAIT]]))
+    assert world.decisions[0].tolist() == [3, 1] and not world.ended[0]
+    assert (world.phase[0] != 0).all()  # both still on duty
+    assert world.deadlocks[0].tolist() == [0, 0]
+
+
 def _net(n_agvs: int = 3):
     from agvsim.rl.train import build_policy
 
@@ -170,3 +185,16 @@ def test_physics_training_gives_the_same_run_in_one_process_or_two(tmp_path):
         assert summary["episodes"] == 2
         runs.append((tmp_path / name / "metrics.csv").read_bytes())
     assert runs[0] == runs[1]
+
+
+def test_train_fine_tunes_a_checkpoint_from_the_command_line(tmp_path, tiny_checkpoint, capsys):
+    from agvsim.cli import main
+
+    start = tiny_checkpoint(n_agvs=2, max_steps=6)
+    argv = ["train", "--world", "async-grid", "--init", str(start), "--layout", "small", "--n-agvs", "2"]
+    argv += ["--grid.max-steps", "6", "--n-envs", "2", "--episodes", "2", "--runs-dir", str(tmp_path)]
+    assert main([*argv, "--name", "ok", "--quiet"]) == 0
+    saved = load_checkpoint(tmp_path / "ok" / "checkpoint.pt")["config"]
+    assert (saved.world, saved.init) == ("async-grid", str(start))
+    assert main([*argv, "--name", "bad", "--world", "warp", "--quiet"]) == 2
+    assert "warp" in capsys.readouterr().err

@@ -65,7 +65,8 @@ class AsyncGridConfig:
     blocked_noise: float = setting(0.0, ge=0, le=1)
     """Probability that a direction reads blocked although it is free (per AGV, direction and tick)."""
     deadlock_steps: int = setting(20, ge=1)
-    """An AGV on duty that has not changed cell for this many ticks is deadlocked (physics: 20 s)."""
+    """An AGV on duty with decisions left that has not changed cell for this many ticks is
+    deadlocked (physics: 20 s)."""
 
     def __post_init__(self) -> None:
         check(self)
@@ -144,8 +145,11 @@ class AsyncGridCore(GridCore):
         return result
 
     def _watch_deadlocks(self, before: np.ndarray) -> None:
-        """Count the AGVs on duty that have just spent ``deadlock_steps`` ticks on one cell."""
-        fresh = (self.pos != before) | (self.phase == IDLE) | self.frozen
+        """Count the AGVs on duty, with decisions left, that have just spent ``deadlock_steps``
+        ticks on one cell."""
+        spent = (self.decisions >= self.config.max_steps) & ~self._active  # waits for the episode's end
+        driving = self._active & (self._dest != self.pos)  # on its way: moving, as a pose would
+        fresh = (self.pos != before) | (self.phase == IDLE) | self.frozen | spent | driving
         self._still_since[fresh] = self.t[:, None].repeat(self.n_agvs, 1)[fresh]
         self._deadlocked &= ~fresh
         stuck = ~self._deadlocked & (self.t[:, None] - self._still_since >= self.timing.deadlock_steps)

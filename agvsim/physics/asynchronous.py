@@ -40,8 +40,9 @@ ended, and terminated when every AGV is. ``t`` counts grid steps of simulated ti
 (``sim_time / step_time``, the grid's seconds per step), so task releases and ``Stop(steps=...)``
 keep their meaning in time.
 
-Metrics added to the physics world's: ``deadlocks`` (an AGV on duty whose pose has not moved by
-``still_m`` for ``deadlock_s`` simulated seconds, counted once per stall), ``safety_stops``
+Metrics added to the physics world's: ``deadlocks`` (an AGV on duty, with decisions left, whose
+pose has not moved by ``still_m`` for ``deadlock_s`` simulated seconds, counted once per stall;
+an AGV that has used its ``max_steps`` decisions waits for the episode to end, which is no stall), ``safety_stops``
 (times the safety layer brought an AGV that wanted to drive to a stop), ``reservation_waits``
 (times an AGV had to wait for a cell's token), ``decisions`` and ``move_time_mean`` /
 ``move_time_max`` (seconds of the moves that drove: :attr:`AsyncPhysicsCore.moves` keeps every
@@ -319,7 +320,9 @@ class AsyncPhysicsCore(PhysicsCore):
     def _watch_deadlocks(self, run: TickRun, now: float) -> None:
         x, y = run.state[0], run.state[1]
         dx, dy = x - self._anchor[:, 0], y - self._anchor[:, 1]
-        on_duty = (self.phase[0] != IDLE) & ~self.frozen[0]
+        # An AGV that has used its decisions stands still until the episode ends: not a deadlock.
+        has_moves = (self.decisions < self.config.max_steps) | self._active
+        on_duty = (self.phase[0] != IDLE) & ~self.frozen[0] & has_moves
         fresh = (dx * dx + dy * dy > self.execution.still_m**2) | ~on_duty
         if fresh.any():  # masked copies: the per-tick cost of fancy indexing without its gathers
             np.copyto(self._anchor[:, 0], x, where=fresh)
