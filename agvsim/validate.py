@@ -140,6 +140,7 @@ def rung_job(job: dict) -> dict:
     act, layout, config = resolve_actor(
         job["policy"], job["checkpoint"], resolve_layout(job["layout"]), config
     )
+    act = with_backoff(act, job.get("backoff"))
     first = job.get("first", 0)
     world = build_world(job["rung"], layout, config, job["episodes"], job["seed"])
     timeline = Timeline()
@@ -169,6 +170,15 @@ def rung_job(job: dict) -> dict:
         "episodes": episodes,
         "move_durations": durations,
     }
+
+
+def with_backoff(actor, patience: int | None):
+    """``actor``, wrapped in :class:`~agvsim.backoff.BackOff` when a ``patience`` is given."""
+    if patience is None:
+        return actor
+    from .backoff import BackOff
+
+    return BackOff(actor, patience)
 
 
 _SLOWEST_FIRST = (*RUNGS[:0:-1], "grid")
@@ -322,6 +332,8 @@ class ValidateConfig:
     """Episodes per physics job (None: :func:`chunk_size`'s default for ``workers``)."""
     video: bool = True
     video_rung: str = "async-reserve"
+    backoff: int | None = setting(None, ge=1)
+    """Wrap the actor in random back-off after this many waits (:mod:`agvsim.backoff`), every rung."""
     thresholds: Thresholds = field(default_factory=Thresholds)
 
     def __post_init__(self):
@@ -356,6 +368,7 @@ def run_validation(cfg: ValidateConfig) -> dict:
         "episodes": cfg.episodes,
         "seed": cfg.seed,
         "scenario": cfg.scenario,
+        "backoff": cfg.backoff,
     }
     jobs = plan_jobs(common, rungs, chunk_size(cfg.episodes, cfg.workers, cfg.chunk))
     results = merge_chunks(make_executor("local", cfg.workers).map(rung_job, jobs), rungs)
@@ -363,7 +376,8 @@ def run_validation(cfg: ValidateConfig) -> dict:
     grid = summaries["grid"]
     verdicts = {rung: verdict(s, grid, cfg.thresholds) for rung, s in summaries.items() if rung != "grid"}
     report = {
-        "actor": cfg.checkpoint or cfg.policy,
+        "actor": (cfg.checkpoint or cfg.policy)
+        + ("" if cfg.backoff is None else f" with random back-off after {cfg.backoff} waits"),
         "layout": layout.name,
         "n_agvs": config.n_agvs,
         "episodes": cfg.episodes,
@@ -402,9 +416,12 @@ def _filmed_rung(cfg: ValidateConfig, rungs: Sequence[str]) -> str:
 def film(cfg: ValidateConfig, layout, config: GridConfig, rung: str, path: Path) -> dict:
     """Film episode 0 of ``rung``: the grid raster of the world's cells beside the physics, as the
     actor drives it (the same seed as the report, so the same start cells, tasks and noise)."""
+    from .actors import resolve_actor
     from .render.physics_rollout import render_physics_rollout
 
     world = build_world(rung, layout, config, 1, cfg.seed)
+    own = cfg.checkpoint is not None  # a checkpoint brings its own layout and config
+    actor = resolve_actor(cfg.policy, cfg.checkpoint, None if own else layout, None if own else config)[0]
     done = render_physics_rollout(
         layout,
         config,
@@ -419,6 +436,7 @@ def film(cfg: ValidateConfig, layout, config: GridConfig, rung: str, path: Path)
         speed=8.0,
         progress=False,
         world=world,
+        actor=with_backoff(actor, cfg.backoff),
     )
     return {"rung": rung, "path": path.name, "frames": done["frames"], "sim_time": done["sim_time"]}
 

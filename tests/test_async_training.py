@@ -198,3 +198,30 @@ def test_train_fine_tunes_a_checkpoint_from_the_command_line(tmp_path, tiny_chec
     assert (saved.world, saved.init) == ("async-grid", str(start))
     assert main([*argv, "--name", "bad", "--world", "warp", "--quiet"]) == 2
     assert "warp" in capsys.readouterr().err
+
+
+def test_backoff_moves_an_agv_that_waits_while_it_could_move():
+    from agvsim.backoff import BackOff
+    from agvsim.episode import FleetView
+
+    class Waiter:
+        name = "waiter"
+
+        def reset(self, view, rngs):
+            pass
+
+        def act(self, obs, mask, view):
+            return np.zeros((view.n_envs, view.n_agvs), dtype=np.int64)
+
+    world = GridCore(resolve_layout("small"), GridConfig(n_agvs=2), n_envs=2)
+    obs, mask = world.reset(seed=0)
+    actor = BackOff(Waiter(), patience=3)
+    view = FleetView(world)
+    actor.reset(view, [np.random.default_rng(k) for k in range(2)])
+    moved = [actor.act(obs, mask, view) for _ in range(3)]
+    assert (moved[0] == Move.WAIT).all() and (moved[1] == Move.WAIT).all()
+    can_move = (mask[..., 1:] > 0).any(axis=-1) & (world.phase != 0)
+    assert ((moved[2] != Move.WAIT) == can_move).all() and actor.backoffs == can_move.sum()
+    assert mask[np.arange(2)[:, None], np.arange(2)[None], moved[2]].all()  # only allowed moves
+    with pytest.raises(ValueError, match="patience"):
+        BackOff(Waiter(), patience=0)

@@ -227,3 +227,15 @@ def test_the_asynchronous_grid_rung_counts_deadlocks_and_films_nothing(tmp_path)
     summary = report["rungs"]["async-grid"]["summary"]
     assert summary["deadlocks"] >= 0 and summary["completion"] >= 0  # measured, not NaN
     assert "video" not in report and not (Path(report["out"]) / "episode.mp4").exists()
+
+
+def test_backoff_wraps_the_actor_in_every_rung_and_is_named(tmp_path):
+    plain = run_validation(ValidateConfig(**SMALL, rungs=("async-grid",), out_dir=str(tmp_path / "a")))
+    backed = run_validation(
+        ValidateConfig(**SMALL, rungs=("async-grid",), backoff=1, out_dir=str(tmp_path / "b"))
+    )
+    assert backed["actor"] == "shortest-path with random back-off after 1 waits"
+    waits = [r["rungs"]["async-grid"]["summary"]["waits"] for r in (plain, backed)]
+    assert waits[1] < waits[0]  # no AGV that could move waits twice in a row
+    with pytest.raises(ValueError, match="backoff"):
+        ValidateConfig(**SMALL, backoff=0)

@@ -21,6 +21,7 @@ def validate(
     out_dir: Path = Path("renders/validate"),
     workers: int = 2,
     chunk: int | None = None,
+    backoff: int | None = None,
     video: bool = True,
     max_agv_contacts: float = 0.0,
     max_shelf_contacts: float = 0.0,
@@ -41,14 +42,16 @@ def validate(
         episodes: Seeded episodes per rung (episode k is episode k of --seed in every rung).
         seed: Seed of the task sets, the actor and the noise.
         scenario: A disruption scenario file (training/scenarios/*.toml), replayed in every rung.
-        rungs: Rungs to run besides the grid world (default: all): lockstep async async-reserve
-            sensor-noise actuator-noise variation.
+        rungs: Rungs to run besides the grid world (default: all): async-grid lockstep async
+            async-reserve sensor-noise actuator-noise variation.
         layout: Preset name or layout file (with --policy).
         n_agvs: AGVs (with --policy).
         name: Report folder name (default: the checkpoint's file name or the policy).
         out_dir: Where report folders go.
         workers: Processes playing chunks of episodes at once (the same report for any number).
         chunk: Episodes per job of a physics rung (default: episodes / (2 x workers), rounded up).
+        backoff: Wrap the actor in random back-off: an AGV on duty that chose WAIT at this many
+            decisions in a row while it could move takes a random allowed move (every rung).
         video: Also film one episode of the highest asynchronous rung, grid cells beside physics.
         max_agv_contacts: Most AGV-AGV contact ticks per episode for a rung to transfer.
         max_shelf_contacts: Most AGV-shelf contact ticks per episode for a rung to transfer.
@@ -58,7 +61,7 @@ def validate(
     """
     from ..validate import RUNGS, Thresholds, ValidateConfig, run_validation
 
-    positive(episodes=episodes, n_agvs=n_agvs, workers=workers, chunk=chunk)
+    positive(episodes=episodes, n_agvs=n_agvs, workers=workers, chunk=chunk, backoff=backoff)
     if checkpoint is None and policy is None:
         raise UsageError("validate needs --checkpoint F (a trained policy) or --policy NAME")
     one_actor(policy, checkpoint, default=None)
@@ -75,6 +78,7 @@ def validate(
         out_dir=str(out_dir),
         workers=workers,
         chunk=chunk,
+        backoff=backoff,
         video=video,
         thresholds=Thresholds(max_agv_contacts, max_shelf_contacts, max_deadlocks, completion_points),
     )
