@@ -19,9 +19,8 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from ..seeding import next_seed
 from .networks import ActorCritic
-from .ppo import PolicyStep, Rollout
+from .ppo import Rollout, start_rollout
 
 
 @torch.no_grad()
@@ -42,23 +41,7 @@ def collect_decisions(
     drawn from ``world.rng``.
     """
     steps, n_envs, n = world.config.max_steps, world.n_envs, world.n_agvs
-    if task_seed is not None:
-        obs, mask = world.reset(seed=task_seed, replicate=True)
-    else:
-        seed = next_seed(world.rng) if seed is None else seed
-        obs, mask = world.reset(seed=seed, first_episode=first_episode)
-    policy = PolicyStep(net, window_len)
-    policy.start(obs)
-    shape = (steps, n_envs, n)
-    out = {
-        "obs": np.zeros((*shape, obs.shape[-1]), dtype=np.float32),
-        "masks": np.zeros((*shape, mask.shape[-1]), dtype=np.int8),
-        "actions": np.zeros(shape, dtype=np.int64),
-        "logp": np.zeros(shape, dtype=np.float32),
-        "values": np.zeros(shape, dtype=np.float32),
-        "rewards": np.zeros(shape, dtype=np.float32),
-        "alive": np.zeros(shape, dtype=bool),
-    }
+    mask, policy, out = start_rollout(world, net, window_len, task_seed, seed, first_episode)
     slot = np.zeros((n_envs, n), dtype=np.int64)  # decisions recorded so far, per AGV
     episodes: dict[int, dict[str, float]] = {}
     ended = np.zeros(n_envs, dtype=bool)
@@ -90,10 +73,8 @@ def collect_decisions(
             last_values = np.where(over[:, None], policy(mask, rng, greedy=True)[3], last_values)
         ended |= over
     # Each AGV's last decision ends its trajectory; the slots after it are padding.
-    dones = np.arange(steps)[:, None, None] >= slot[None] - 1
-    return Rollout(
-        **out, dones=dones, last_values=last_values, cut=cut, episodes=[episodes[e] for e in sorted(episodes)]
-    )
+    out["dones"] = np.arange(steps)[:, None, None] >= slot[None] - 1
+    return Rollout(**out, last_values=last_values, cut=cut, episodes=[episodes[e] for e in sorted(episodes)])
 
 
 def join(rollouts: list[Rollout]) -> Rollout:

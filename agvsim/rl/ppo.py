@@ -119,6 +119,42 @@ class PolicyStep:
         return w, actions, logp, value.numpy()
 
 
+def start_rollout(
+    world,
+    net: ActorCritic,
+    window_len: int,
+    task_seed: int | None = None,
+    seed: int | None = None,
+    first_episode: int = 0,
+) -> tuple[np.ndarray, PolicyStep, dict[str, np.ndarray]]:
+    """Start one rollout's episodes: ``(mask, policy, buffers)``, the first masks, the policy's
+    window begun on the first observations, and zeroed ``[max_steps, E, N, ...]`` buffers of the
+    :class:`Rollout` fields that are per step.
+
+    With ``task_seed`` every env plays episode 0 of it; otherwise env ``e`` plays episode
+    ``first_episode + e`` of ``seed``, drawn from ``world.rng`` when not given.
+    """
+    if task_seed is None:
+        seed = next_seed(world.rng) if seed is None else seed
+        obs, mask = world.reset(seed=seed, first_episode=first_episode)
+    else:
+        obs, mask = world.reset(seed=task_seed, replicate=True)
+    policy = PolicyStep(net, window_len)
+    policy.start(obs)
+    shape = (world.config.max_steps, world.n_envs, world.n_agvs)
+    buffers = {
+        "obs": np.zeros((*shape, obs.shape[-1]), dtype=np.float32),
+        "masks": np.zeros((*shape, mask.shape[-1]), dtype=np.int8),
+        "actions": np.zeros(shape, dtype=np.int64),
+        "logp": np.zeros(shape, dtype=np.float32),
+        "values": np.zeros(shape, dtype=np.float32),
+        "rewards": np.zeros(shape, dtype=np.float32),
+        "dones": np.zeros(shape, dtype=bool),
+        "alive": np.zeros(shape, dtype=bool),
+    }
+    return mask, policy, buffers
+
+
 @torch.no_grad()
 def collect(
     core: GridCore,
@@ -137,23 +173,7 @@ def collect(
     the same batches (a resumed run restores it).
     """
     steps, n_envs, n = core.config.max_steps, core.n_envs, core.n_agvs
-    if task_seed is None:
-        obs, mask = core.reset(seed=next_seed(core.rng))
-    else:
-        obs, mask = core.reset(seed=task_seed, replicate=True)
-    policy = PolicyStep(net, window_len)
-    policy.start(obs)
-    shape = (steps, n_envs, n)
-    out = {
-        "obs": np.zeros((*shape, obs.shape[-1]), dtype=np.float32),
-        "masks": np.zeros((*shape, mask.shape[-1]), dtype=np.int8),
-        "actions": np.zeros(shape, dtype=np.int64),
-        "logp": np.zeros(shape, dtype=np.float32),
-        "values": np.zeros(shape, dtype=np.float32),
-        "rewards": np.zeros(shape, dtype=np.float32),
-        "dones": np.zeros(shape, dtype=bool),
-        "alive": np.zeros(shape, dtype=bool),
-    }
+    mask, policy, out = start_rollout(core, net, window_len, task_seed)
     episodes: dict[int, dict[str, float]] = {}
     ended = np.zeros(n_envs, dtype=bool)
     cut = np.zeros((n_envs, n), dtype=bool)
