@@ -307,7 +307,7 @@ def verdict(summary: dict[str, float], grid: dict[str, float], thresholds: Thres
     if summary["tasks_lost"] > 0:
         fails.append(f"{summary['tasks_lost']:.0f} tasks lost")
     lost = grid["completion"] - summary["completion"]
-    if lost > thresholds.completion_points:
+    if lost > thresholds.completion_points + 1e-9:  # 92 - 90 is 2.0000000000000057 in floats
         fails.append(f"completion {lost:.1f} points below the grid")
     return (not fails, "transfers" if not fails else "fails: " + ", ".join(fails))
 
