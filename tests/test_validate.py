@@ -72,8 +72,8 @@ def test_verdicts_follow_the_thresholds():
     assert verdict(bad, grid, Thresholds(agv_contacts=5, completion_points=20))[0]
     assert not verdict({**ok, "tasks_lost": 1.0}, grid, Thresholds())[0]
     # Exactly the threshold transfers, though 92 - 90 is a hair above 2 in floating point.
-    edge = {**ok, "completion": 100 * 9 / 10}
-    assert verdict(edge, {"completion": 100 * 46 / 50}, Thresholds())[0]
+    edge = {**ok, "completion": 90.0}
+    assert verdict(edge, {"completion": 92.00000000000001}, Thresholds())[0]  # a mean of 10 episodes
 
 
 def test_a_scenario_is_replayed_in_every_rung(tmp_path):
