@@ -76,11 +76,10 @@ def physics_episode(job: dict) -> Rollout:
     from .train import build_policy
 
     cfg = job["cfg"]
-    key = id(cfg) if multiprocessing.parent_process() is None else "run"
-    if _CACHE.get("key") != key:
+    if _CACHE.get("cfg") != cfg:  # the first job of a run in this process
         torch.set_num_threads(cfg.torch_threads)
         world = make_world("physics", job["layout"], cfg.grid, execution=cfg.execution)
-        _CACHE.update(key=key, world=world, net=build_policy(cfg, world.spec))
+        _CACHE.update(cfg=cfg, world=world, net=build_policy(cfg, world.spec))
     world, net = _CACHE["world"], _CACHE["net"]
     net.load_state_dict(job["state"])
     return collect_decisions(
