@@ -49,3 +49,13 @@ def sync_directory(directory: Path) -> None:
 
 def write_text_atomic(path: str | os.PathLike, text: str) -> Path:
     return write_atomic(path, lambda f: f.write(text.encode()))
+
+
+def read_bytes(path: Path, what: str, error: type[Exception]) -> bytes:
+    """The bytes of ``path``, or one line of ``error`` naming the file: missing, or unreadable."""
+    if not path.is_file():
+        raise error(f"{path}: {what} not found")
+    try:
+        return path.read_bytes()
+    except OSError as err:
+        raise error(f"{path}: cannot read {what}: {err.strerror or err}") from None

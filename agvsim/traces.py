@@ -4,7 +4,7 @@ An engineer who saw a deadlock in ``agvsim evaluate`` wants to watch that very e
 simulation that may differ (another machine, another build, a policy file that has moved on). So
 :func:`save_trace` writes everything a replay needs into one file: the
 :class:`~agvsim.episode.EpisodeTrace` arrays, and a JSON header with the warehouse itself (its
-data and sha256, as a checkpoint embeds it: :func:`agvsim.rl.checkpoint.layout_record`), the
+data and sha256, as a checkpoint embeds it: :func:`agvsim.layout.layout_record`), the
 :class:`~agvsim.grid.GridConfig`, the world (grid or physics, how physics executed moves and its
 :class:`~agvsim.physics.config.PhysicsConfig`), the actor's name, the seed and episode index, the
 step time and the episode's metrics. :func:`load_trace` checks all of it and returns a
@@ -21,16 +21,16 @@ import io
 import json
 import math
 import zipfile
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .atomic import write_atomic
+from .atomic import read_bytes, write_atomic
 from .episode import EVENTS, EXECUTIONS, EpisodeTrace
 from .grid import GridConfig
-from .layout import Layout, layout_from_dict
+from .layout import Layout, layout_from_record, layout_record
 from .typed import read
 
 if TYPE_CHECKING:
@@ -113,9 +113,6 @@ def save_trace(
     Raises:
         ValueError: the trace lacks arrays the file needs or they disagree (one line).
     """
-    from .rl.checkpoint import layout_record
-    from .rl.config import to_dict
-
     if world not in WORLDS:
         raise ValueError(f"trace world must be one of {', '.join(WORLDS)}, got {world!r}")
     if world == "physics":
@@ -130,13 +127,13 @@ def save_trace(
         "version": VERSION,
         "world": world,
         "execution": execution,
-        "physics": None if physics is None else to_dict(physics),
+        "physics": None if physics is None else asdict(physics),
         "actor": str(actor),
         "seed": int(seed),
         "episode": int(episode),
         "step_time": float(config.cell_size / config.speed if step_time is None else step_time),
         "metrics": {k: _json_number(v) for k, v in (metrics or {}).items()},
-        "config": to_dict(config),
+        "config": asdict(config),
         "layout": layout_record(layout),
     }
     arrays = _arrays(trace)
@@ -209,12 +206,7 @@ def load_trace(path: str | Path) -> SavedTrace:
 
 
 def _read(path: Path) -> dict[str, np.ndarray]:
-    if not path.is_file():
-        raise TraceError(f"{path}: trace file not found")
-    try:
-        raw = path.read_bytes()
-    except OSError as err:
-        raise TraceError(f"{path}: cannot read trace: {err.strerror or err}") from None
+    raw = read_bytes(path, "trace file", TraceError)
     if not zipfile.is_zipfile(io.BytesIO(raw)):
         raise TraceError(f"{path}: not an agvsim trace (not an .npz file)")
     try:
@@ -260,18 +252,10 @@ def _header(members: dict, path: Path) -> dict:
 
 
 def _layout(header: dict, path: Path) -> Layout:
-    from .rl.checkpoint import layout_sha256
-
-    record = header["layout"]
-    if not isinstance(record.get("data"), dict) or not isinstance(record.get("sha256"), str):
-        raise TraceError(f"{path}: trace header field 'layout' needs 'data' and 'sha256'")
     try:
-        layout = layout_from_dict(record["data"], source=f"{path} layout")
+        return layout_from_record(header["layout"], source=f"{path} layout")
     except (ValueError, TypeError) as err:
         raise TraceError(str(err).splitlines()[0]) from None
-    if layout_sha256(layout) != record["sha256"]:
-        raise TraceError(f"{path}: embedded layout does not match its sha256 (damaged or edited)")
-    return layout
 
 
 def _config(header: dict, path: Path) -> GridConfig:

@@ -2,7 +2,16 @@
 
 from .cells import Cell, IOPoint, Rect
 from .errors import LayoutError
-from .files import layout_from_dict, load_layout, load_movingai, resolve_layout, save_layout
+from .files import (
+    layout_from_dict,
+    layout_from_record,
+    layout_record,
+    layout_sha256,
+    load_layout,
+    load_movingai,
+    resolve_layout,
+    save_layout,
+)
 from .layout import UNREACHABLE, Layout
 from .warehouse import PRESETS, WarehouseConfig, preset
 
@@ -16,6 +25,9 @@ __all__ = [
     "Rect",
     "WarehouseConfig",
     "layout_from_dict",
+    "layout_from_record",
+    "layout_record",
+    "layout_sha256",
     "load_layout",
     "load_movingai",
     "preset",

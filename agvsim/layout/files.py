@@ -10,6 +10,7 @@ the field, line or cell, because a user editing a file by hand needs to know whe
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import tomllib
@@ -31,6 +32,33 @@ SAVE_SUFFIXES = (".toml", ".json")
 _ASCII_KEYS = ("name", "rows", "h_flow", "v_flow")
 _MOVINGAI_PASSABLE = frozenset(".GS")  # MovingAI 'S' is swamp: passable, unlike our shelf 'S'
 _MOVINGAI_OBSTACLE = frozenset("@OTW")
+
+
+def layout_sha256(layout: Layout) -> str:
+    """sha256 of the layout's data as canonical JSON (sorted keys, no spaces): its identity."""
+    text = json.dumps(layout.to_dict(), sort_keys=True, separators=(",", ":"), ensure_ascii=False)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def layout_record(layout: Layout) -> dict:
+    """What a file that carries its warehouse (a checkpoint, a trace) stores of it: the data that
+    rebuilds it and its hash."""
+    return {"data": layout.to_dict(), "sha256": layout_sha256(layout)}
+
+
+def layout_from_record(record, source: str) -> Layout:
+    """The layout a :func:`layout_record` holds, checked against its hash; a one-line
+    :class:`LayoutError` starting with ``source`` otherwise."""
+    if (
+        not isinstance(record, dict)
+        or not isinstance(record.get("data"), dict)
+        or not isinstance(record.get("sha256"), str)
+    ):
+        raise LayoutError(f"{source}: an embedded layout needs 'data' and 'sha256'")
+    layout = layout_from_dict(record["data"], source=source)
+    if layout_sha256(layout) != record["sha256"]:
+        raise LayoutError(f"{source}: embedded layout does not match its sha256 (damaged or edited)")
+    return layout
 
 
 def layout_from_dict(data: dict, source: str = "layout") -> Layout:

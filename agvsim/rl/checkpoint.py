@@ -16,16 +16,14 @@ never a multi-line torch message.
 
 from __future__ import annotations
 
-import hashlib
 import io
-import json
 import pickle
 from pathlib import Path
 
 import torch
 
-from ..atomic import write_atomic
-from ..layout import Layout, layout_from_dict
+from ..atomic import read_bytes, write_atomic
+from ..layout import Layout, layout_from_record
 from .config import TrainConfig, from_dict
 
 FORMAT = "agvsim-checkpoint"
@@ -58,18 +56,6 @@ class CheckpointError(ValueError):
     """A checkpoint that cannot be used: missing, truncated, foreign, from another version or run."""
 
 
-# ---------------------------------------------------------------------- layout
-def layout_sha256(layout: Layout) -> str:
-    """sha256 of the layout's data as canonical JSON (sorted keys, no spaces): its identity."""
-    text = json.dumps(layout.to_dict(), sort_keys=True, separators=(",", ":"), ensure_ascii=False)
-    return hashlib.sha256(text.encode()).hexdigest()
-
-
-def layout_record(layout: Layout) -> dict:
-    """What a checkpoint stores of its layout: the data that rebuilds it and its hash."""
-    return {"data": layout.to_dict(), "sha256": layout_sha256(layout)}
-
-
 # ---------------------------------------------------------------------- save and load
 def save_checkpoint(path: str | Path, payload: dict) -> Path:
     """Write ``payload`` (plain data and tensors) with a format header, atomically."""
@@ -93,12 +79,7 @@ def load_checkpoint(path: str | Path) -> dict:
 
 
 def _read(path: Path):
-    if not path.is_file():
-        raise CheckpointError(f"{path}: checkpoint not found")
-    try:
-        raw = path.read_bytes()
-    except OSError as err:
-        raise CheckpointError(f"{path}: cannot read checkpoint: {err.strerror or err}") from None
+    raw = read_bytes(path, "checkpoint", CheckpointError)
     if not raw:
         raise CheckpointError(f"{path}: empty file (0 bytes)")
     try:
@@ -174,12 +155,9 @@ def _config(data: dict, path: Path) -> TrainConfig:
 
 def _layout(record: dict, path: Path) -> Layout:
     try:
-        layout = layout_from_dict(record["data"], source=f"{path} layout")
+        return layout_from_record(record, source=f"{path} layout")
     except (ValueError, TypeError) as err:
         raise CheckpointError(_prefixed(err, f"{path} layout")) from None
-    if layout_sha256(layout) != record["sha256"]:
-        raise CheckpointError(f"{path}: embedded layout does not match its sha256 (damaged or edited)")
-    return layout
 
 
 # ---------------------------------------------------------------------- restoring state

@@ -38,13 +38,11 @@ from .. import tomlio
 from ..atomic import write_text_atomic
 from ..grid import GridCore
 from ..grid.asynchronous import AsyncGridCore
-from ..layout import PRESETS, Layout, resolve_layout
+from ..layout import PRESETS, Layout, layout_record, layout_sha256, resolve_layout
 from ..metrics import TRAINING_CSV
 from .checkpoint import (
     CheckpointError,
     check_fits,
-    layout_record,
-    layout_sha256,
     load_checkpoint,
     load_weights,
     restore,
