@@ -60,10 +60,13 @@ class EnvGenerators:
     def __init__(self, n_envs: int):
         self.generators = [np.random.default_rng(s) for s in np.random.SeedSequence().spawn(n_envs)]
 
-    def seed(self, envs: Iterable[int], seed: int, first_episode: int = 0) -> None:
-        """Env ``e`` of ``envs`` starts episode ``first_episode + e`` of ``seed``."""
+    def seed(self, envs: Iterable[int], seed: int, first_episode: int = 0, child: bool = False) -> None:
+        """Env ``e`` of ``envs`` starts episode ``first_episode + e`` of ``seed``; with ``child``,
+        from the first child of that episode's seed: a stream of its own (move durations, say)
+        that leaves the episode's set-up the seed's."""
         for e in envs:
-            self.generators[e] = np.random.default_rng(episode_seed(seed, first_episode + int(e)))
+            sequence = episode_seed(seed, first_episode + int(e))
+            self.generators[e] = np.random.default_rng(sequence.spawn(1)[0] if child else sequence)
 
     def rows(self, envs: Iterable[int]) -> RowGenerators:
         """The generators of ``envs``, in that order, as one generator-like object."""

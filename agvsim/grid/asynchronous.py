@@ -36,7 +36,7 @@ import numpy as np
 
 from ..layout import Layout
 from ..moves import QUARTER_TURNS, Move
-from ..seeding import episode_seed
+from ..seeding import EnvGenerators
 from ..typed import check, setting
 from .config import GridConfig
 from .core import GridCore, StepResult
@@ -72,6 +72,14 @@ class AsyncGridConfig:
         check(self)
 
 
+def out_of_decisions(decisions: np.ndarray, active: np.ndarray, max_steps: int) -> np.ndarray:
+    """AGVs that have used their ``max_steps`` decisions and have no move running: they stand
+    until the episode ends, neither ready nor deadlocked, and once every AGV on duty has, the
+    episode is truncated. The episode-length rule of both asynchronous worlds (this one and
+    :class:`~agvsim.physics.asynchronous.AsyncPhysicsCore`)."""
+    return (decisions >= max_steps) & ~active
+
+
 class AsyncGridCore(GridCore):
     """Batched grid world whose AGVs move out of step (module docstring)."""
 
@@ -99,21 +107,17 @@ class AsyncGridCore(GridCore):
         self.deadlocks = np.zeros(shape)
         """``[E, N]`` stalls counted this episode (once per stall, as in asynchronous physics)."""
         self._ending = np.zeros(shape, dtype=bool)
-        self.timing_rng = [np.random.default_rng() for _ in range(n_envs)]
+        self.timing_rng = EnvGenerators(n_envs)
+        """Each env's draws of move durations and false echoes (children of its episode seeds)."""
 
     # ------------------------------------------------------------------ episodes
     def reset(self, seed=None, envs=None, replicate: bool = False, first_episode: int = 0):
         envs = np.ones(self.n_envs, dtype=bool) if envs is None else np.asarray(envs)
         idx = np.flatnonzero(envs)
         if seed is not None and len(idx):
-            for e in idx[:1] if replicate else idx:
-                spawned = episode_seed(seed, first_episode + int(e)).spawn(1)[0]
-                self.timing_rng[e] = np.random.default_rng(spawned)
+            self.timing_rng.seed((idx[:1] if replicate else idx).tolist(), seed, first_episode, child=True)
             if replicate:
-                state = self.timing_rng[idx[0]].bit_generator.state
-                for e in idx[1:]:
-                    self.timing_rng[e] = np.random.default_rng()
-                    self.timing_rng[e].bit_generator.state = state
+                self.timing_rng.copy(idx[0], idx[1:].tolist())
         out = super().reset(seed=seed, envs=envs, replicate=replicate, first_episode=first_episode)
         self.ready[envs] = True
         self.decisions[envs] = 0
@@ -140,17 +144,17 @@ class AsyncGridCore(GridCore):
             result = GridCore.step(self, self._chosen.copy())
         finally:
             self._acting = None
-        self.ready = self._ending & ((self.decisions < self.config.max_steps) | self.frozen)
+        self.ready = self._ending & (~self._out_of_decisions() | self.frozen)
         self._watch_deadlocks(before)
         return result
 
     def _watch_deadlocks(self, before: np.ndarray) -> None:
         """Count the AGVs on duty, with decisions left, that have just spent ``deadlock_steps``
         ticks on one cell."""
-        spent = (self.decisions >= self.config.max_steps) & ~self._active  # waits for the episode's end
+        spent = self._out_of_decisions()  # waits for the episode's end
         driving = self._active & (self._dest != self.pos)  # on its way: moving, as a pose would
         fresh = (self.pos != before) | (self.phase == IDLE) | self.frozen | spent | driving
-        self._still_since[fresh] = self.t[:, None].repeat(self.n_agvs, 1)[fresh]
+        self._still_since = np.where(fresh, self.t[:, None], self._still_since)
         self._deadlocked &= ~fresh
         stuck = ~self._deadlocked & (self.t[:, None] - self._still_since >= self.timing.deadlock_steps)
         self.deadlocks += stuck
@@ -183,7 +187,10 @@ class AsyncGridCore(GridCore):
     def _extra_ticks(self) -> np.ndarray:
         """``[E, N]`` geometric extra ticks (failures before the first success), per env generator."""
         p = 1.0 - self.timing.jitter
-        return np.stack([g.geometric(p, self.n_agvs) - 1 for g in self.timing_rng])
+        return np.stack([g.geometric(p, self.n_agvs) - 1 for g in self.timing_rng.generators])
+
+    def _out_of_decisions(self) -> np.ndarray:
+        return out_of_decisions(self.decisions, self._active, self.config.max_steps)
 
     # ------------------------------------------------------------------ GridCore hooks
     def _move(self, a: np.ndarray, waited: np.ndarray):
@@ -193,14 +200,14 @@ class AsyncGridCore(GridCore):
         return new_pos, moved, end & self._static_hit, end & self._refused
 
     def _out_of_steps(self) -> np.ndarray:
-        spent = (self.decisions >= self.config.max_steps) & ~self._active
-        return (spent | self.frozen).all(axis=1)
+        return (self._out_of_decisions() | self.frozen).all(axis=1)
 
     def _sensed_blocked(self) -> np.ndarray | None:
         p = self.timing.blocked_noise
         if p <= 0:
             return None
-        return np.stack([g.random((self.n_agvs, 4)) < p for g in self.timing_rng])
+        draws = self.timing_rng.random(np.arange(self.n_envs), 4 * self.n_agvs)
+        return draws.reshape(self.n_envs, self.n_agvs, 4) < p
 
     def episode_metrics(self, envs) -> dict[str, np.ndarray]:
         out = super().episode_metrics(envs)
@@ -210,4 +217,4 @@ class AsyncGridCore(GridCore):
         return out
 
 
-__all__ = ["AsyncGridConfig", "AsyncGridCore"]
+__all__ = ["AsyncGridConfig", "AsyncGridCore", "out_of_decisions"]

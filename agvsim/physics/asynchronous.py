@@ -58,6 +58,7 @@ from typing import Literal, NamedTuple
 import numpy as np
 
 from ..grid import GridConfig, GridCore
+from ..grid.asynchronous import out_of_decisions
 from ..grid.lifecycle import IDLE
 from ..layout import Layout
 from ..moves import Move
@@ -231,7 +232,7 @@ class AsyncPhysicsCore(PhysicsCore):
         finally:
             self._acting = None
         ended = self._result[4]
-        self.ready[0] = ended & ((self.decisions < self.config.max_steps) | self.frozen[0])
+        self.ready[0] = ended & (~self._out_of_decisions() | self.frozen[0])
         return result
 
     def _begin(self, start: np.ndarray, a: np.ndarray) -> None:
@@ -321,8 +322,7 @@ class AsyncPhysicsCore(PhysicsCore):
         x, y = run.state[0], run.state[1]
         dx, dy = x - self._anchor[:, 0], y - self._anchor[:, 1]
         # An AGV that has used its decisions stands still until the episode ends: not a deadlock.
-        has_moves = (self.decisions < self.config.max_steps) | self._active
-        on_duty = (self.phase[0] != IDLE) & ~self.frozen[0] & has_moves
+        on_duty = (self.phase[0] != IDLE) & ~self.frozen[0] & ~self._out_of_decisions()
         fresh = (dx * dx + dy * dy > self.execution.still_m**2) | ~on_duty
         if fresh.any():  # masked copies: the per-tick cost of fancy indexing without its gathers
             np.copyto(self._anchor[:, 0], x, where=fresh)
@@ -369,9 +369,11 @@ class AsyncPhysicsCore(PhysicsCore):
     def _advance_clock(self) -> None:
         self.t[:] = int(np.floor(self.data.time / self.step_time + _EPS))
 
+    def _out_of_decisions(self) -> np.ndarray:
+        return out_of_decisions(self.decisions, self._active, self.config.max_steps)
+
     def _out_of_steps(self) -> np.ndarray:
-        spent = (self.decisions >= self.config.max_steps) & ~self._active
-        return np.array([bool((spent | self.frozen[0]).all())])
+        return np.array([bool((self._out_of_decisions() | self.frozen[0]).all())])
 
     def _observe(self):
         # Cells from the poses at this moment, for every AGV (there is no referee to agree with).
