@@ -181,7 +181,9 @@ def test_physics_training_gives_the_same_run_in_one_process_or_two(tmp_path):
     for name, workers in (("p1", 1), ("p2", 2)):
         cfg = _tiny(tmp_path, name=name, world="physics", workers=workers, episodes=2)
         cfg = TrainConfig(**{**cfg.__dict__, "grid": GridConfig(n_agvs=2, max_steps=3)})
-        summary = Trainer(cfg).run(progress=False)
+        trainer = Trainer(cfg)
+        assert (trainer.core._pool is not None) == (workers == 2)  # episodes in worker processes
+        summary = trainer.run(progress=False)
         assert summary["episodes"] == 2
         runs.append((tmp_path / name / "metrics.csv").read_bytes())
     assert runs[0] == runs[1]

@@ -246,3 +246,15 @@ def test_physics_trace_replays_in_mujoco_with_the_recorded_poses(capsys, tmp_pat
             want = [np.interp(t, trace.times, trace.poses[:, i, axis]) for axis in (0, 1)]
             assert np.allclose(xy[i], want, atol=1e-6), (j, i)
     capsys.readouterr()
+
+
+def test_evaluate_saves_the_greedy_episode_0_of_a_checkpoint(tmp_path, tiny_checkpoint, capsys):
+    checkpoint = tiny_checkpoint(n_agvs=2, max_steps=6)
+    trace_file = tmp_path / "ck.npz"
+    argv = ["evaluate", "--checkpoint", str(checkpoint), "--episodes", "2", "--seed", "4"]
+    assert main([*argv, "--save-trace", str(trace_file), "--json"]) == 0
+    evaluated = json.loads(capsys.readouterr().out)["runs"]["greedy"][0]
+    saved = load_trace(trace_file)
+    assert "greedy" in saved.actor and (saved.seed, saved.episode) == (4, 0)
+    plain = {k: None if v != v else v for k, v in saved.metrics.items()}  # --json writes NaN as null
+    assert plain == evaluated  # the episode evaluated, not another one

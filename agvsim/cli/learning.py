@@ -94,10 +94,10 @@ def evaluate(
         title = f"{name}: {n_agvs} AGVs, layout {lay.name}"
     means = {mode: summarise_runs(results) for mode, results in runs.items()}
     if save_trace is not None:
-        if checkpoint is not None:
+        if checkpoint is not None:  # the network already loaded, acting greedily
             from ..rl.actor import CheckpointActor
 
-            actor = CheckpointActor.load(checkpoint, greedy=True)
+            actor = CheckpointActor(cfg, net, lay, greedy=True, name=f"{checkpoint} ({cfg.method}, greedy)")
         about["trace"] = str(_save_episode_trace(save_trace, actor, lay, grid, seed, task_seed, world))
     if json:
         print_json(
