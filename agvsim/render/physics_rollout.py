@@ -25,7 +25,6 @@ from ..episode import Hook
 from ..grid import GridConfig
 from ..layout import Layout
 from ..physics.config import PhysicsConfig
-from . import palette as pal
 from .frames import side_by_side as compose_side_by_side
 from .grid_raster import GridRasterizer, TrailRecorder
 from .physics_view import PhysicsView
@@ -157,7 +156,7 @@ def render_physics_rollout(
     from ..episode import Stop, run_episodes
     from ..physics.world import PhysicsCore
     from ..progress import progress as show_progress
-    from .rollout import check_duration
+    from .rollout import check_duration, check_gif_scale, frame_limit, gif_writer, video_outputs
 
     if fps <= 0 or speed <= 0:
         raise ValueError(f"fps and speed must be > 0, got fps={fps}, speed={speed}")
@@ -165,12 +164,9 @@ def render_physics_rollout(
     if steps is None:
         steps = config.max_steps
     check_duration(steps, video_seconds, tasks)
-    if not 0 < gif_scale <= 1:
-        raise ValueError(f"gif_scale must be in (0, 1], got {gif_scale}")
-    out = Path(out)
-    only_gif = out.suffix.lower() == ".gif"
-    gif_path = out if only_gif else (out.with_suffix(".gif") if gif else None)
-    limit = None if video_seconds is None else max(math.ceil(video_seconds * fps - 1e-9), 1)
+    check_gif_scale(gif_scale)
+    out, gif_path, only_gif = video_outputs(out, gif)
+    limit = frame_limit(video_seconds, fps)
     # The last frame is due at (limit - 1) frame intervals of simulated time: stop there.
     sim_seconds = None if limit is None else (limit - 1) * speed / fps
     stop = Stop(steps=steps, tasks=tasks, sim_seconds=sim_seconds)
@@ -188,10 +184,7 @@ def render_physics_rollout(
         mp4 = None if only_gif else stack.enter_context(VideoWriter(out, fps))
         gif_out = None
         if gif_path is not None:
-            keep = [*pal.STATE_COLORS_8, pal.rgb8(pal.CONFLICT), pal.rgb8(pal.TEXT)]
-            gif_out = stack.enter_context(
-                VideoWriter(gif_path, fps, scale=gif_scale, stride=gif_stride, palette=keep)
-            )
+            gif_out = stack.enter_context(gif_writer(gif_path, fps, gif_stride, scale=gif_scale))
         bar = stack.enter_context(show_progress(steps, f"render {out.name}", "steps", progress))
         film = PhysicsFilm(
             stack, view, speed / fps, [w for w in (mp4, gif_out) if w is not None], raster, trails, limit, bar

@@ -81,17 +81,14 @@ def render_grid_rollout(
         steps = config.max_steps
     check_duration(steps, video_seconds, tasks)
     if video_seconds is not None:
-        steps = min(steps, max(math.ceil(video_seconds * fps - 1e-9), 1) - 1)
-    out = Path(out)
-    only_gif = out.suffix.lower() == ".gif"
-    gif_path = out if only_gif else (out.with_suffix(".gif") if gif else None)
+        steps = min(steps, frame_limit(video_seconds, fps) - 1)
+    out, gif_path, only_gif = video_outputs(out, gif)
     core = GridCore(layout, config, n_envs=1)
     stop = Stop(steps=steps, tasks=tasks)
     stop.check(core)  # before any file is opened
     raster = GridRasterizer(layout, cell_px=cell_px, width=width, height=height)
     # The GIF is drawn small rather than downscaled: crisp edges compress far better in a GIF.
-    if not 0 < gif_scale <= 1:
-        raise ValueError(f"gif_scale must be in (0, 1], got {gif_scale}")
+    check_gif_scale(gif_scale)
     gif_raster = raster
     if gif_path is not None and gif_scale != 1:
         gif_raster = GridRasterizer(layout, cell_px=max(8, round(raster.cell_px * gif_scale)))
@@ -99,10 +96,7 @@ def render_grid_rollout(
     start = time.perf_counter()
     with contextlib.ExitStack() as stack:
         mp4 = None if only_gif else stack.enter_context(VideoWriter(out, fps))
-        gif_out = None
-        if gif_path is not None:
-            keep = [*pal.STATE_COLORS_8, pal.rgb8(pal.CONFLICT), pal.rgb8(pal.TEXT)]
-            gif_out = stack.enter_context(VideoWriter(gif_path, fps, stride=gif_stride, palette=keep))
+        gif_out = None if gif_path is None else stack.enter_context(gif_writer(gif_path, fps, gif_stride))
         bar = stack.enter_context(show_progress(steps + 1, f"render {out.name}", "frames", progress))
 
         def emit(world, highlight=None) -> None:
@@ -148,6 +142,30 @@ class GridFrames(Hook):
             now = world.counters["conflicts"]
             self.emit(world, now > self._conflicts)
             self._conflicts = now.copy()
+
+
+def video_outputs(out: str | Path, gif: bool) -> tuple[Path, Path | None, bool]:
+    """``(out, the GIF's path or None, only a GIF)``: an ``out`` ending in ``.gif`` is the GIF
+    alone; ``gif`` adds one beside the MP4."""
+    out = Path(out)
+    only_gif = out.suffix.lower() == ".gif"
+    return out, out if only_gif else (out.with_suffix(".gif") if gif else None), only_gif
+
+
+def frame_limit(video_seconds: float | None, fps: float) -> int | None:
+    """Frames a video of ``video_seconds`` holds (at least one); None without a limit."""
+    return None if video_seconds is None else max(math.ceil(video_seconds * fps - 1e-9), 1)
+
+
+def check_gif_scale(gif_scale: float) -> None:
+    if not 0 < gif_scale <= 1:
+        raise ValueError(f"gif_scale must be in (0, 1], got {gif_scale}")
+
+
+def gif_writer(path: Path, fps: float, stride: int, scale: float = 1.0) -> VideoWriter:
+    """The GIF writer of every video: the palette keeps the state colours, conflicts and text exact."""
+    keep = [*pal.STATE_COLORS_8, pal.rgb8(pal.CONFLICT), pal.rgb8(pal.TEXT)]
+    return VideoWriter(path, fps, scale=scale, stride=stride, palette=keep)
 
 
 def check_duration(steps: int | None, video_seconds: float | None, tasks: int | None) -> None:

@@ -30,10 +30,9 @@ import numpy as np
 from ..episode import EVENTS
 from ..progress import progress as show_progress
 from ..traces import SavedTrace
-from . import palette as pal
 from .frames import side_by_side as compose_side_by_side
 from .grid_raster import GridRasterizer, TrailRecorder
-from .rollout import check_duration
+from .rollout import check_duration, check_gif_scale, frame_limit, gif_writer, video_outputs
 from .video import VideoWriter
 
 _CONFLICT, _TASK_DONE = EVENTS.index("conflict"), EVENTS.index("task_done")
@@ -128,18 +127,17 @@ def render_grid_trace(
     world = TraceWorld(saved)
     last = world.last_step(steps, tasks)
     if video_seconds is not None:
-        last = min(last, max(math.ceil(video_seconds * fps - 1e-9), 1) - 1)
-    out, gif_path, only_gif = _outputs(out, gif)
+        last = min(last, frame_limit(video_seconds, fps) - 1)
+    out, gif_path, only_gif = video_outputs(out, gif)
     raster = GridRasterizer(saved.layout, cell_px=cell_px, width=width, height=height)
-    if not 0 < gif_scale <= 1:
-        raise ValueError(f"gif_scale must be in (0, 1], got {gif_scale}")
+    check_gif_scale(gif_scale)
     gif_raster = raster
     if gif_path is not None and gif_scale != 1:  # drawn small, not downscaled: crisp GIF edges
         gif_raster = GridRasterizer(saved.layout, cell_px=max(8, round(raster.cell_px * gif_scale)))
     start = time.perf_counter()
     with contextlib.ExitStack() as stack:
         mp4 = None if only_gif else stack.enter_context(VideoWriter(out, fps))
-        gif_out = None if gif_path is None else stack.enter_context(_gif_writer(gif_path, fps, gif_stride))
+        gif_out = None if gif_path is None else stack.enter_context(gif_writer(gif_path, fps, gif_stride))
         bar = stack.enter_context(show_progress(last + 1, f"render {out.name}", "frames", progress))
         if mp4 is not None:
             for frame in grid_trace_frames(world, raster, trail, last):
@@ -199,17 +197,16 @@ def render_physics_trace(
     if fps <= 0 or speed <= 0:
         raise ValueError(f"fps and speed must be > 0, got fps={fps}, speed={speed}")
     check_duration(steps, video_seconds, tasks)
-    if not 0 < gif_scale <= 1:
-        raise ValueError(f"gif_scale must be in (0, 1], got {gif_scale}")
+    check_gif_scale(gif_scale)
     world = TraceWorld(saved)
     last = world.last_step(steps, tasks)
     times, poses = saved.trace.times, saved.trace.poses
     interval = speed / fps
     end = float(times[last] - times[0])
     if video_seconds is not None:
-        end = min(end, (max(math.ceil(video_seconds * fps - 1e-9), 1) - 1) * interval)
+        end = min(end, (frame_limit(video_seconds, fps) - 1) * interval)
     n_frames = math.floor(end / interval + 1e-9) + 1
-    out, gif_path, only_gif = _outputs(out, gif)
+    out, gif_path, only_gif = video_outputs(out, gif)
     model_world = PhysicsCore(saved.layout, saved.config, saved.physics)  # only its model and data
     world.model, world.data, world.driver = model_world.model, model_world.data, model_world.driver
     world.physics = model_world.physics
@@ -231,7 +228,7 @@ def render_physics_trace(
         mp4 = None if only_gif else stack.enter_context(VideoWriter(out, fps))
         gif_out = None
         if gif_path is not None:
-            gif_out = stack.enter_context(_gif_writer(gif_path, fps, gif_stride, scale=gif_scale))
+            gif_out = stack.enter_context(gif_writer(gif_path, fps, gif_stride, scale=gif_scale))
         bar = stack.enter_context(show_progress(n_frames, f"render {out.name}", "frames", progress))
         for j in range(n_frames):
             t = float(times[0]) + j * interval
@@ -286,18 +283,6 @@ def _pose_at(times: np.ndarray, poses: np.ndarray, t: float, last: int) -> tuple
 
 
 # ---------------------------------------------------------------------- shared
-def _outputs(out: str | Path, gif: bool) -> tuple[Path, Path | None, bool]:
-    """``(out, gif path or None, only a GIF)``: a ``.gif`` out is the GIF alone."""
-    out = Path(out)
-    only_gif = out.suffix.lower() == ".gif"
-    return out, out if only_gif else (out.with_suffix(".gif") if gif else None), only_gif
-
-
-def _gif_writer(path: Path, fps: float, stride: int, scale: float = 1.0) -> VideoWriter:
-    keep = [*pal.STATE_COLORS_8, pal.rgb8(pal.CONFLICT), pal.rgb8(pal.TEXT)]
-    return VideoWriter(path, fps, scale=scale, stride=stride, palette=keep)
-
-
 def _about(saved: SavedTrace, frames: int, seconds: float, path: Path, gif: Path | None, fps: float) -> dict:
     return {
         "frames": frames,
