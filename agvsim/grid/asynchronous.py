@@ -21,8 +21,8 @@ grid, at grid speed, so a policy can be trained (or fine-tuned) on them:
   occupancy, like ``AsyncConfig.claims_occupy``), so nobody follows into a cell being left.
   Several AGVs starting into one free cell: the grid's priority rule picks one.
 - **Sensing noise.** Each direction of each AGV's rangefinder reads "blocked" with probability
-  ``blocked_noise`` per decision (a false echo; the move stays allowed by the mask only if the
-  cell is free, as in physics where the mask comes from what the sensors see).
+  ``blocked_noise`` at every observation (a false echo): the observation shows it blocked and the
+  mask forbids the move, as in physics, where masks come from what the sensors see.
 
 Durations and noise come from per-env generators of their own (seeded from the episode seed), so
 an episode's start cells and tasks are those of the same seed on the plain grid.
