@@ -20,7 +20,7 @@ from agvsim.cli.args import N_AGVS
 from agvsim.grid import GridConfig
 from agvsim.progress import Progress
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 TINY_TRAIN = (
     'name = "{name}"\nlayout = "small"\nn_envs = 2\nepisodes = 4\n[grid]\nn_agvs = 2\nmax_steps = 10\n'
 )

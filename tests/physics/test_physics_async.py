@@ -18,7 +18,7 @@ from agvsim.typed import ConfigError
 
 W, N, S, WE, E = Move.WAIT, Move.NORTH, Move.SOUTH, Move.WEST, Move.EAST
 SMALL = Layout.preset("small")  # row 3 is an aisle; column 4 a one-wide corridor through the shelves
-CHECKPOINT = Path(__file__).resolve().parent.parent / "assets" / "checkpoints" / "generalist-5agv-lstm.pt"
+CHECKPOINT = Path(__file__).resolve().parents[2] / "assets" / "checkpoints" / "generalist-5agv-lstm.pt"
 
 
 def world(n_agvs: int = 2, **execution) -> AsyncPhysicsCore:

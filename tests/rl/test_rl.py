@@ -341,7 +341,7 @@ def test_every_training_config_loads():
 
     from agvsim.rl import load_config
 
-    configs = sorted(Path(__file__).parents[1].joinpath("training").glob("*.toml"))
+    configs = sorted(Path(__file__).parents[2].joinpath("training").glob("*.toml"))
     assert len(configs) >= 5
     for path in configs:
         cfg = load_config(path)
@@ -354,7 +354,7 @@ def test_paper_configs_pin_the_papers_reading_and_default_configs_use_the_defaul
 
     from agvsim.rl import load_config
 
-    training = Path(__file__).parents[1] / "training"
+    training = Path(__file__).parents[2] / "training"
     for path in sorted(training.glob("paper-*.toml")):
         cfg = load_config(path)
         assert (cfg.shared, cfg.window, cfg.hidden, cfg.n_envs, cfg.episodes) == (False, 5, 32, 8, 800), path

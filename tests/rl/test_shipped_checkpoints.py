@@ -14,7 +14,7 @@ import pytest
 from agvsim.actors import resolve_actor
 from agvsim.cli import main
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 CHECKPOINTS = ROOT / "assets" / "checkpoints"
 GENERALIST_5 = CHECKPOINTS / "generalist-5agv-lstm.pt"
 GENERALIST_10 = CHECKPOINTS / "generalist-10agv-lstm.pt"

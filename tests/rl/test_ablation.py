@@ -9,7 +9,7 @@ from pathlib import Path
 from agvsim.rl.config import PAPER_PPO, TrainConfig, load_config, to_dict
 from agvsim.rl.train import _flat
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def _changes(cfg: TrainConfig) -> set[str]:
