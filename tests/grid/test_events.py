@@ -37,18 +37,6 @@ IO_DWELL = 1
 
 
 # ---------------------------------------------------------------------- helpers
-def place(core: GridCore, env: int, cells) -> None:
-    """Put the AGVs of ``env`` on ``cells`` ((row, col) per AGV), keeping ``occupant`` consistent."""
-    layout = core.layout
-    flat = np.array([layout.cell(r, c) for r, c in cells], dtype=np.int64)
-    occupant = core.occupant.reshape(core.n_envs, -1)
-    occupant[env] = -1
-    core.pos[env] = flat
-    occupant[env, flat] = env * core.n_agvs + np.arange(core.n_agvs)
-    idle = core.phase[env] == IDLE
-    core.target[env, idle] = flat[idle]
-
-
 def retarget(core: GridCore, env: int = 0) -> None:
     """Recompute the leg targets of env ``env``'s AGVs on duty after :func:`place`."""
     on_leg = np.flatnonzero(np.isin(core.phase[env], (LEG1, LEG2)))
@@ -122,7 +110,7 @@ def test_parking_cells_touch_no_io_point_or_shelf_and_cut_nothing_off(name):
         assert seen[free].all(), name
 
 
-def test_fleets_larger_than_the_parking_cells_fall_back_to_worse_tiers():
+def test_fleets_larger_than_the_parking_cells_fall_back_to_worse_tiers(make_core):
     layout = Layout.preset("small")
     cells, tier = layout.parking_for(15)
     assert len(cells) >= 15 and len(set(cells.tolist())) == len(cells)
@@ -130,7 +118,7 @@ def test_fleets_larger_than_the_parking_cells_fall_back_to_worse_tiers():
     assert not np.isin(cells, layout.io_cells).any()
     np.testing.assert_array_equal(layout.parking_for(2)[0], layout.parking_cells)
     # The world considers every tier, best first: worse cells only once the better ones are held.
-    core = GridCore(layout, GridConfig(n_agvs=15, lifelong=True))
+    core = make_core(layout, seed=None, n_agvs=15, lifelong=True)
     core.reset(seed=0)
     assert len(core.parking) == len(core.start_cells) and not np.isin(core.parking, layout.io_cells).any()
     core.phase[0] = PARK
@@ -145,9 +133,9 @@ def test_fleets_larger_than_the_parking_cells_fall_back_to_worse_tiers():
 POCKET = ("#.....", "O.....", "#.....", ".S..S.", "......")
 
 
-def test_a_finished_agv_never_parks_where_it_walls_an_output_in():
+def test_a_finished_agv_never_parks_where_it_walls_an_output_in(make_core, place):
     layout = Layout.from_rows(list(POCKET))
-    core = GridCore(layout, GridConfig(n_agvs=2, max_steps=200))
+    core = make_core(layout, seed=None, n_agvs=2, max_steps=200)
     core.reset(seed=0)
     place(core, 0, [(2, 2), (4, 5)])  # the first AGV delivers long before the second
     retarget(core)
@@ -164,10 +152,10 @@ def test_a_finished_agv_never_parks_where_it_walls_an_output_in():
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_outputs_closed_then_one_reopened_every_task_is_delivered(seed):
+def test_outputs_closed_then_one_reopened_every_task_is_delivered(make_core, seed):
     # The paper's warehouse, three AGVs: all outputs close for 120 steps, then one reopens.
     layout = Layout.preset("paper")
-    core = GridCore(layout, GridConfig(n_agvs=3, max_steps=1000))
+    core = make_core(layout, seed=None, n_agvs=3, max_steps=1000)
     core.reset(seed=seed)
     rng = np.random.default_rng(seed)
     for io in range(len(layout.io_cells)):
@@ -188,9 +176,9 @@ OPEN_SHELF = ("O.....", "......", "..S...", "......")
 ONE_SIDED = ("O.....", "......", "#S#...", "###...")
 
 
-def test_a_failed_agv_on_the_usual_pick_cell_sends_the_task_to_another_side():
+def test_a_failed_agv_on_the_usual_pick_cell_sends_the_task_to_another_side(make_core, place):
     layout = Layout.from_rows(list(OPEN_SHELF))
-    core = GridCore(layout, GridConfig(n_agvs=2, max_steps=100))
+    core = make_core(layout, seed=None, n_agvs=2, max_steps=100)
     core.reset(seed=0)
     place(core, 0, [(1, 2), (3, 5)])
     retarget(core)
@@ -203,9 +191,9 @@ def test_a_failed_agv_on_the_usual_pick_cell_sends_the_task_to_another_side():
     assert core.task_accounting(0)["done"] == 2 and res.terminated[0]
 
 
-def test_a_shelf_a_failed_agv_cuts_off_stays_queued_and_is_reported_blocked():
+def test_a_shelf_a_failed_agv_cuts_off_stays_queued_and_is_reported_blocked(make_core, place):
     layout = Layout.from_rows(list(ONE_SIDED))
-    core = GridCore(layout, GridConfig(n_agvs=2, max_steps=100))
+    core = make_core(layout, seed=None, n_agvs=2, max_steps=100)
     core.reset(seed=0)
     place(core, 0, [(1, 1), (0, 4)])
     core.fail_agv(0, 0)  # on the shelf's only pick cell
@@ -225,10 +213,10 @@ def test_a_shelf_a_failed_agv_cuts_off_stays_queued_and_is_reported_blocked():
 LANE = ("O......", ".#S###.", "..#....", ".......")
 
 
-def test_distances_route_around_a_failed_agv_in_a_one_lane_aisle():
+def test_distances_route_around_a_failed_agv_in_a_one_lane_aisle(make_core, place):
     layout = Layout.from_rows(list(LANE))
     tasks = TaskConfig(n_tasks=2, batch_size=1, batch_interval=1000, assignment="nearest")
-    core = GridCore(layout, GridConfig(n_agvs=3, max_steps=200, progress="path", tasks=tasks))
+    core = make_core(layout, seed=None, n_agvs=3, max_steps=200, progress="path", tasks=tasks)
     core.reset(seed=0)
     (w,) = np.flatnonzero(core.phase[0] == LEG1)
     x, y = (i for i in range(3) if i != w)
@@ -254,11 +242,11 @@ def test_distances_route_around_a_failed_agv_in_a_one_lane_aisle():
     assert res.terms["r_g"][0, x] == 5.0
 
 
-def test_shortest_path_baseline_routes_around_a_failed_agv():
+def test_shortest_path_baseline_routes_around_a_failed_agv(make_core, place):
     layout = Layout.from_rows(list(LANE))
     ended = []
     for source in ("layout", "world"):
-        core = GridCore(layout, GridConfig(n_agvs=2, max_steps=200))
+        core = make_core(layout, seed=None, n_agvs=2, max_steps=200)
         core.reset(seed=0)
         place(core, 0, [(0, 4), (0, 5)])
         core.phase[0] = LEG2  # both carry a load to the output point (0, 0)
@@ -272,9 +260,9 @@ def test_shortest_path_baseline_routes_around_a_failed_agv():
 
 
 # ---------------------------------------------------------------------- episode mode
-def test_a_task_requeued_after_the_others_finished_is_done_by_a_finished_agv():
+def test_a_task_requeued_after_the_others_finished_is_done_by_a_finished_agv(make_core, place):
     layout = Layout.from_rows(["O....", "..S..", "....."])
-    core = GridCore(layout, GridConfig(n_agvs=2, max_steps=200))
+    core = make_core(layout, seed=None, n_agvs=2, max_steps=200)
     core.reset(seed=0)
     place(core, 0, [(0, 3), (2, 4)])
     retarget(core)
@@ -289,9 +277,9 @@ def test_a_task_requeued_after_the_others_finished_is_done_by_a_finished_agv():
     assert core.agent_metrics(0)["tasks_done"].tolist() == [2, 0]
 
 
-def test_insert_task_wakes_finished_agvs():
+def test_insert_task_wakes_finished_agvs(make_core):
     layout = Layout.from_rows(["O....", "..S..", "....."])
-    core = GridCore(layout, GridConfig(n_agvs=2, max_steps=200, tasks=TaskConfig(n_tasks=1)))
+    core = make_core(layout, seed=None, n_agvs=2, max_steps=200, tasks=TaskConfig(n_tasks=1))
     core.reset(seed=0)
     assert core.done[0].sum() == 1  # the AGV without a task finished at once
     core.insert_task(0, shelf=0)
@@ -304,10 +292,10 @@ def test_insert_task_wakes_finished_agvs():
 IO_ROWS = ("O.....O", "..S....", ".......")
 
 
-def test_an_agv_with_nothing_left_to_do_does_not_finish_on_an_io_point():
+def test_an_agv_with_nothing_left_to_do_does_not_finish_on_an_io_point(make_core, place):
     layout = Layout.from_rows(list(IO_ROWS))
     tasks = TaskConfig(n_tasks=2, batch_size=1, batch_interval=3, assignment="nearest")
-    core = GridCore(layout, GridConfig(n_agvs=3, max_steps=100, tasks=tasks))
+    core = make_core(layout, seed=None, n_agvs=3, max_steps=100, tasks=tasks)
     core.reset(seed=0)
     (a,) = np.flatnonzero(core.phase[0] == LEG1)
     b, c = (i for i in range(3) if i != a)
@@ -322,9 +310,11 @@ def test_an_agv_with_nothing_left_to_do_does_not_finish_on_an_io_point():
     assert core.target[0, b] in core.parking and core.target[0, b] not in layout.io_cells
 
 
-def test_with_every_output_closed_agvs_wait_at_parking_cells_and_resume_to_the_nearest_open_one():
+def test_with_every_output_closed_agvs_wait_at_parking_cells_and_resume_to_the_nearest_open_one(
+    make_core, place
+):
     layout = Layout.from_rows(list(IO_ROWS))
-    core = GridCore(layout, GridConfig(n_agvs=2, max_steps=300))
+    core = make_core(layout, seed=None, n_agvs=2, max_steps=300)
     core.reset(seed=0)
     place(core, 0, [(0, 2), (2, 5)])
     core.phase[0, 0] = LEG2  # AGV 0 has picked its load and heads to the nearest output, (0, 0)
@@ -350,9 +340,9 @@ def test_with_every_output_closed_agvs_wait_at_parking_cells_and_resume_to_the_n
     assert not core.io_wait[0].any()
 
 
-def test_waiting_agvs_resume_one_per_free_point_nearest_first():
+def test_waiting_agvs_resume_one_per_free_point_nearest_first(make_core, place):
     layout = Layout.from_rows(list(IO_ROWS))
-    core = GridCore(layout, GridConfig(n_agvs=2, max_steps=300))
+    core = make_core(layout, seed=None, n_agvs=2, max_steps=300)
     core.reset(seed=0)
     place(core, 0, [(0, 2), (2, 2)])
     core.phase[0] = LEG2
@@ -369,9 +359,9 @@ def test_waiting_agvs_resume_one_per_free_point_nearest_first():
 
 
 # ---------------------------------------------------------------------- event arguments
-def test_insert_task_into_an_ended_episode_or_the_past_is_refused():
+def test_insert_task_into_an_ended_episode_or_the_past_is_refused(make_core):
     layout = Layout.from_rows(list(IO_ROWS))
-    core = GridCore(layout, GridConfig(n_agvs=1, max_steps=3))
+    core = make_core(layout, seed=None, n_agvs=1, max_steps=3)
     with pytest.raises(EventError, match=r"insert_task: env 0 has no running episode"):
         core.insert_task(0, shelf=0)  # before the first reset
     core.reset(seed=0)
@@ -398,8 +388,8 @@ def test_insert_task_into_an_ended_episode_or_the_past_is_refused():
     core.insert_task(0, shelf=0)  # a new episode takes events again
 
 
-def test_every_event_checks_its_indices_the_same_way():
-    core = GridCore(Layout.from_rows(list(IO_ROWS)), GridConfig(n_agvs=2), n_envs=2)
+def test_every_event_checks_its_indices_the_same_way(make_core):
+    core = make_core(Layout.from_rows(list(IO_ROWS)), n_envs=2, seed=None, n_agvs=2)
     core.reset(seed=0)
     events = {
         "insert_task": lambda env: core.insert_task(env, shelf=0),

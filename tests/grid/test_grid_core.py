@@ -39,26 +39,6 @@ IO_ROWS = (
 
 
 # ---------------------------------------------------------------------- helpers
-def place(core: GridCore, env: int, cells) -> None:
-    """Put the AGVs of ``env`` on ``cells`` ((row, col) per AGV), keeping ``occupant`` consistent."""
-    layout = core.layout
-    flat = np.array([layout.cell(r, c) for r, c in cells], dtype=np.int64)
-    assert len(flat) == core.n_agvs and len(set(flat.tolist())) == len(flat)
-    assert layout.passable[flat].all()
-    occupant = core.occupant.reshape(core.n_envs, -1)  # a view
-    occupant[env] = -1
-    core.pos[env] = flat
-    occupant[env, flat] = env * core.n_agvs + np.arange(core.n_agvs)
-    idle = core.phase[env] == IDLE
-    core.target[env, idle] = flat[idle]  # an idle AGV's target is its own cell
-
-
-def make(rows, n_envs: int = 1, autoreset: bool = False, seed: int = 0, **config) -> GridCore:
-    core = GridCore(Layout.from_rows(list(rows)), GridConfig(**config), n_envs=n_envs, autoreset=autoreset)
-    core.reset(seed=seed)
-    return core
-
-
 def act(core: GridCore, *moves):
     """Step env 0 of a single-env core with one move per AGV."""
     return core.step(np.array([[int(m) for m in moves]], dtype=np.int64))
@@ -115,8 +95,8 @@ REWARD_SCRIPT = [
 REWARD_PHASES = [LEG1] * 8 + [LEG2] * 4 + [PARK] * 3 + [IDLE]
 
 
-def test_reward_terms_and_metrics_of_a_scripted_task():
-    core = make(REWARD_ROWS, n_agvs=1, cell_size=2.0, speed=0.5, turn_time=1.5)
+def test_reward_terms_and_metrics_of_a_scripted_task(make_core, place):
+    core = make_core(REWARD_ROWS, n_agvs=1, cell_size=2.0, speed=0.5, turn_time=1.5)
     layout = core.layout
     assert layout.n_shelves == 1 and layout.pick_cell[0] == cell(core, 0, 2)
     place(core, 0, [(2, 4)])
@@ -171,11 +151,11 @@ def test_reward_terms_and_metrics_of_a_scripted_task():
     assert terms_of(res) == (0.0,) * 5
 
 
-def test_path_progress_uses_shortest_path():
+def test_path_progress_uses_shortest_path(make_core, place):
     # From (2, 1) east to (2, 2), under the shelf, the pick cell (0, 2) gets closer in a straight
     # line (sqrt 5 -> 2) but farther along the aisles (3 -> 4 moves).
     for progress, r_g in (("euclidean", 5.0), ("path", -5.0)):
-        core = make(REWARD_ROWS, n_agvs=1, progress=progress)
+        core = make_core(REWARD_ROWS, n_agvs=1, progress=progress)
         place(core, 0, [(2, 1)])
         res = act(core, E)
         assert core.pos[0, 0] == cell(core, 2, 2)
@@ -184,8 +164,8 @@ def test_path_progress_uses_shortest_path():
 
 # ---------------------------------------------------------------------- conflict rule
 @pytest.mark.parametrize("t0", [0, 1, 2, 3])
-def test_vertex_conflict_higher_rotating_priority_moves(t0):
-    core = make(CONFLICT_ROWS, n_agvs=2)
+def test_vertex_conflict_higher_rotating_priority_moves(make_core, place, t0):
+    core = make_core(CONFLICT_ROWS, n_agvs=2)
     place(core, 0, [(0, 1), (0, 3)])
     for _ in range(t0):
         act(core, W, W)
@@ -202,8 +182,8 @@ def test_vertex_conflict_higher_rotating_priority_moves(t0):
 
 
 @pytest.mark.parametrize("t0", range(6))
-def test_rotating_priority_of_three_claimants(t0):
-    core = make(CONFLICT_ROWS, n_agvs=3)
+def test_rotating_priority_of_three_claimants(make_core, place, t0):
+    core = make_core(CONFLICT_ROWS, n_agvs=3)
     start = [(0, 2), (1, 3), (2, 2)]
     place(core, 0, start)
     core.t[0] = t0  # priority depends on t only
@@ -216,9 +196,9 @@ def test_rotating_priority_of_three_claimants(t0):
 
 
 @pytest.mark.parametrize(("t0", "moved"), [(0, (0,)), (1, (1, 2)), (2, (0,)), (3, (0,)), (4, (1, 2))])
-def test_loser_of_a_vertex_conflict_blocks_its_follower(t0, moved):
+def test_loser_of_a_vertex_conflict_blocks_its_follower(make_core, place, t0, moved):
     # A (0, 1) east and B (1, 2) north both claim (0, 2); C (2, 2) follows B.
-    core = make(CONFLICT_ROWS, n_agvs=3)
+    core = make_core(CONFLICT_ROWS, n_agvs=3)
     start = [(0, 1), (1, 2), (2, 2)]
     after = [(0, 2), (0, 2), (1, 2)]
     place(core, 0, start)
@@ -229,8 +209,8 @@ def test_loser_of_a_vertex_conflict_blocks_its_follower(t0, moved):
         assert res.terms["r_o"][0, i] == (0 if i in moved else -2)
 
 
-def test_swap_conflict_refuses_both():
-    core = make(CONFLICT_ROWS, n_agvs=2)
+def test_swap_conflict_refuses_both(make_core, place):
+    core = make_core(CONFLICT_ROWS, n_agvs=2)
     place(core, 0, [(0, 1), (0, 2)])
     res = act(core, E, WE)
     assert core.pos[0].tolist() == [cell(core, 0, 1), cell(core, 0, 2)]
@@ -239,16 +219,16 @@ def test_swap_conflict_refuses_both():
     np.testing.assert_array_equal(core.agent_metrics(0)["obstacle_hits"], [0, 0])
 
 
-def test_vertical_swap_conflict_refuses_both():
-    core = make(CONFLICT_ROWS, n_agvs=2)
+def test_vertical_swap_conflict_refuses_both(make_core, place):
+    core = make_core(CONFLICT_ROWS, n_agvs=2)
     place(core, 0, [(1, 3), (2, 3)])
     res = act(core, S, N)
     assert core.pos[0].tolist() == [cell(core, 1, 3), cell(core, 2, 3)]
     np.testing.assert_array_equal(res.terms["r_o"][0], [-2, -2])
 
 
-def test_move_into_a_waiting_agv_is_refused():
-    core = make(CONFLICT_ROWS, n_agvs=2)
+def test_move_into_a_waiting_agv_is_refused(make_core, place):
+    core = make_core(CONFLICT_ROWS, n_agvs=2)
     place(core, 0, [(0, 1), (0, 2)])
     res = act(core, E, W)
     assert core.pos[0].tolist() == [cell(core, 0, 1), cell(core, 0, 2)]
@@ -256,8 +236,8 @@ def test_move_into_a_waiting_agv_is_refused():
     assert terms_of(res, agv=1) == (0.0, 0.0, -1.0, -1.0, 0.0)  # it waited, nothing ran into it
 
 
-def test_following_an_agv_that_leaves_is_allowed():
-    core = make(CONFLICT_ROWS, n_agvs=3, action_masks=False)
+def test_following_an_agv_that_leaves_is_allowed(make_core, place):
+    core = make_core(CONFLICT_ROWS, n_agvs=3, action_masks=False)
     place(core, 0, [(0, 1), (0, 2), (0, 3)])
     _, mask = core.observe()
     assert mask[0, 0, E] == 1  # masks off: the occupied cell ahead is not masked
@@ -267,15 +247,15 @@ def test_following_an_agv_that_leaves_is_allowed():
     assert core.agent_metrics(0)["conflicts"].sum() == 0
 
 
-def test_rotation_around_a_square_is_allowed():
-    core = make(CONFLICT_ROWS, n_agvs=4, action_masks=False)
+def test_rotation_around_a_square_is_allowed(make_core, place):
+    core = make_core(CONFLICT_ROWS, n_agvs=4, action_masks=False)
     place(core, 0, [(0, 2), (0, 3), (1, 3), (1, 2)])
     act(core, E, S, WE, N)  # each into the next one's cell, clockwise
     assert core.pos[0].tolist() == [cell(core, *rc) for rc in [(0, 3), (1, 3), (1, 2), (0, 2)]]
 
 
-def test_chain_behind_a_blocked_agv_is_refused():
-    core = make(CONFLICT_ROWS, n_agvs=3, action_masks=False)
+def test_chain_behind_a_blocked_agv_is_refused(make_core, place):
+    core = make_core(CONFLICT_ROWS, n_agvs=3, action_masks=False)
     start = [(0, 2), (0, 3), (0, 4)]
     place(core, 0, start)
     res = act(core, E, E, E)  # C runs into the east edge, B into C, A into B
@@ -286,8 +266,8 @@ def test_chain_behind_a_blocked_agv_is_refused():
     np.testing.assert_array_equal(counters["obstacle_hits"], [0, 0, 1])
 
 
-def test_chain_behind_a_waiting_agv_is_refused():
-    core = make(CONFLICT_ROWS, n_agvs=3, action_masks=False)
+def test_chain_behind_a_waiting_agv_is_refused(make_core, place):
+    core = make_core(CONFLICT_ROWS, n_agvs=3, action_masks=False)
     start = [(2, 1), (2, 2), (2, 3)]
     place(core, 0, start)
     res = act(core, E, E, W)
@@ -296,8 +276,8 @@ def test_chain_behind_a_waiting_agv_is_refused():
 
 
 # ---------------------------------------------------------------------- masks
-def test_masks_remove_shelves_edges_and_occupied_cells():
-    core = make(CONFLICT_ROWS, n_agvs=2)
+def test_masks_remove_shelves_edges_and_occupied_cells(make_core, place):
+    core = make_core(CONFLICT_ROWS, n_agvs=2)
     place(core, 0, [(0, 1), (0, 2)])
     _, mask = core.observe()
     assert mask.dtype == np.int8 and mask.shape == (1, 2, N_MOVES)
@@ -307,9 +287,9 @@ def test_masks_remove_shelves_edges_and_occupied_cells():
     np.testing.assert_array_equal(mask[0, 1], [1, 0, 1, 0, 1])
 
 
-def test_failed_agv_mask_and_masks_off():
+def test_failed_agv_mask_and_masks_off(make_core, place):
     for masks in (True, False):
-        core = make(CONFLICT_ROWS, n_agvs=2, action_masks=masks)
+        core = make_core(CONFLICT_ROWS, n_agvs=2, action_masks=masks)
         place(core, 0, [(0, 1), (0, 2)])
         core.fail_agv(0, 1)
         _, mask = core.observe()
@@ -317,20 +297,20 @@ def test_failed_agv_mask_and_masks_off():
         np.testing.assert_array_equal(mask[0, 0], [1, 0, 1, 0, 0] if masks else [1] * 5)
 
 
-def test_one_way_masks_moves_against_the_flow():
+def test_one_way_masks_moves_against_the_flow(make_core, place):
     oneway, twoway = Layout.preset("paper-oneway"), Layout.preset("paper")
     for layout, expect in ((oneway, [1, 0, 0, 0, 1]), (twoway, [1, 0, 0, 1, 1])):
-        core = GridCore(layout, GridConfig(n_agvs=1))
+        core = make_core(layout, seed=None, n_agvs=1)
         core.reset(seed=0)
         place(core, 0, [(0, 5)])  # top lane of the one-way ring runs east
         _, mask = core.observe()
         np.testing.assert_array_equal(mask[0, 0], expect, err_msg=layout.name)
 
 
-def test_one_way_masks_match_the_move_table_everywhere():
+def test_one_way_masks_match_the_move_table_everywhere(make_core, place):
     layout = Layout.preset("paper-oneway")
     cells = layout.free_cells
-    core = GridCore(layout, GridConfig(n_agvs=1), n_envs=len(cells))
+    core = make_core(layout, n_envs=len(cells), seed=None, n_agvs=1)
     core.reset(seed=0)
     for env, c in enumerate(cells):
         place(core, env, [divmod(int(c), layout.width)])
@@ -355,9 +335,9 @@ def _diag(layout: Layout) -> float:
     return float(np.hypot(layout.height - 1, layout.width - 1))
 
 
-def test_observation_parts():
+def test_observation_parts(make_core):
     layout = Layout.preset("small")
-    core = GridCore(layout, GridConfig(n_agvs=5), n_envs=3)
+    core = make_core(layout, n_envs=3, seed=None, n_agvs=5)
     core.reset(seed=3)
     obs, mask = core.observe()
     spec = core.spec
@@ -383,8 +363,8 @@ def test_observation_parts():
             np.testing.assert_allclose(obs[e, i, sl["info_s"]], d, rtol=1e-5, atol=1e-6)
 
 
-def test_info_d_of_a_blocked_move_is_the_current_cell():
-    core = make(REWARD_ROWS, n_agvs=1)
+def test_info_d_of_a_blocked_move_is_the_current_cell(make_core, place):
+    core = make_core(REWARD_ROWS, n_agvs=1)
     place(core, 0, [(1, 3)])  # west is the shelf, target (0, 2)
     obs, _ = core.observe()
     d = obs[0, 0, core.spec.slices["info_d"]]
@@ -393,9 +373,9 @@ def test_info_d_of_a_blocked_move_is_the_current_cell():
     np.testing.assert_allclose(d, np.array(expect) / diag, rtol=1e-6)
 
 
-def test_info_s_lists_the_nearest_neighbours_sorted_in_large_fleets():
+def test_info_s_lists_the_nearest_neighbours_sorted_in_large_fleets(make_core):
     layout = Layout.preset("small")
-    core = GridCore(layout, GridConfig(n_agvs=15, max_neighbours=4), n_envs=2)
+    core = make_core(layout, n_envs=2, seed=None, n_agvs=15, max_neighbours=4)
     core.reset(seed=5)
     obs, _ = core.observe()
     sl = core.spec.slices["info_s"]
@@ -408,16 +388,16 @@ def test_info_s_lists_the_nearest_neighbours_sorted_in_large_fleets():
             np.testing.assert_allclose(obs[e, i, sl], d, rtol=1e-5, atol=1e-6)
 
 
-def test_info_s_of_a_single_agv_is_padding():
-    core = make(REWARD_ROWS, n_agvs=1)
+def test_info_s_of_a_single_agv_is_padding(make_core):
+    core = make_core(REWARD_ROWS, n_agvs=1)
     obs, _ = core.observe()
     np.testing.assert_array_equal(obs[0, 0, core.spec.slices["info_s"]], [1.0])
 
 
 # ---------------------------------------------------------------------- events
-def test_fail_agv_returns_its_task_to_an_idle_agv():
+def test_fail_agv_returns_its_task_to_an_idle_agv(make_core, place):
     # Two tasks, the second released much later: one AGV works, the other waits idle (not finished).
-    core = make(CONFLICT_ROWS, n_agvs=2, tasks=TaskConfig(n_tasks=2, batch_size=1, batch_interval=1000))
+    core = make_core(CONFLICT_ROWS, n_agvs=2, tasks=TaskConfig(n_tasks=2, batch_size=1, batch_interval=1000))
     working = np.flatnonzero(core.phase[0] == LEG1)
     assert len(working) == 1
     w = int(working[0])
@@ -452,8 +432,8 @@ def test_fail_agv_returns_its_task_to_an_idle_agv():
     assert core.agent_metrics(0)["conflicts"][j] == 1
 
 
-def test_failing_every_agv_terminates_the_episode():
-    core = make(CONFLICT_ROWS, n_agvs=2)
+def test_failing_every_agv_terminates_the_episode(make_core):
+    core = make_core(CONFLICT_ROWS, n_agvs=2)
     core.fail_agv(0, 0)
     core.fail_agv(0, 1)
     res = act(core, E, E)
@@ -463,8 +443,8 @@ def test_failing_every_agv_terminates_the_episode():
     assert core.task_accounting(0)["queued"] == 2
 
 
-def test_set_io_retargets_and_a_closed_point_is_never_reached():
-    core = make(IO_ROWS, n_agvs=1)
+def test_set_io_retargets_and_a_closed_point_is_never_reached(make_core, place):
+    core = make_core(IO_ROWS, n_agvs=1)
     place(core, 0, [(0, 3)])
     res = act(core, WE)  # reaches the pick cell; heads to the nearer output 0
     assert res.terms["r_d"][0, 0] == 5 and core.phase[0, 0] == LEG2
@@ -494,18 +474,18 @@ def test_set_io_retargets_and_a_closed_point_is_never_reached():
     assert core.task_accounting(0) == {"created": 1, "queued": 0, "in_progress": 0, "done": 1, "blocked": 0}
 
 
-def test_closed_output_is_avoided_when_the_leg_starts():
-    core = make(IO_ROWS, n_agvs=1)
+def test_closed_output_is_avoided_when_the_leg_starts(make_core, place):
+    core = make_core(IO_ROWS, n_agvs=1)
     place(core, 0, [(0, 3)])
     core.set_io(0, 0, False)
     act(core, WE)
     assert core.phase[0, 0] == LEG2 and core.target[0, 0] == cell(core, 0, 6)
 
 
-def test_insert_task_goes_to_an_idle_agv_in_lifelong_mode():
+def test_insert_task_goes_to_an_idle_agv_in_lifelong_mode(make_core, place):
     # One AGV; the second task is released far in the future, so after the first it idles.
     cfg = {"tasks": TaskConfig(n_tasks=2, batch_size=1, batch_interval=10_000), "max_steps": 500}
-    core = make(IO_ROWS, n_agvs=1, lifelong=True, **cfg)
+    core = make_core(IO_ROWS, n_agvs=1, lifelong=True, **cfg)
     rng = np.random.default_rng(0)
     _, mask = core.observe()
     for _ in range(100):
@@ -528,9 +508,9 @@ def test_insert_task_goes_to_an_idle_agv_in_lifelong_mode():
     check_accounting(core)
 
 
-def test_lifelong_agvs_keep_getting_tasks():
+def test_lifelong_agvs_keep_getting_tasks(make_core):
     layout = Layout.preset("small")
-    core = GridCore(layout, GridConfig(n_agvs=4, lifelong=True, max_steps=300))
+    core = make_core(layout, seed=None, n_agvs=4, lifelong=True, max_steps=300)
     _, mask = core.reset(seed=1)
     rng = np.random.default_rng(1)
     for _ in range(299):
@@ -547,10 +527,10 @@ def test_lifelong_agvs_keep_getting_tasks():
 
 
 # ---------------------------------------------------------------------- assignment
-def test_nearest_assignment_at_reset():
+def test_nearest_assignment_at_reset(make_core):
     layout = Layout.preset("small")
     tasks = TaskConfig(n_tasks=2, batch_size=1, batch_interval=1000, assignment="nearest")
-    core = GridCore(layout, GridConfig(n_agvs=6, tasks=tasks))
+    core = make_core(layout, seed=None, n_agvs=6, tasks=tasks)
     for seed in range(20):
         core.reset(seed=seed)
         (w,) = np.flatnonzero(core.phase[0] == LEG1)
@@ -560,9 +540,9 @@ def test_nearest_assignment_at_reset():
 
 
 @pytest.mark.parametrize("near", [1, 2])
-def test_nearest_idle_agv_takes_an_inserted_task(near):
+def test_nearest_idle_agv_takes_an_inserted_task(make_core, place, near):
     tasks = TaskConfig(n_tasks=2, batch_size=1, batch_interval=1000, assignment="nearest")
-    core = make(IO_ROWS, n_agvs=3, tasks=tasks)
+    core = make_core(IO_ROWS, n_agvs=3, tasks=tasks)
     (w,) = np.flatnonzero(core.phase[0] == LEG1)
     idle = [i for i in range(3) if i != w]
     cells = [None] * 3
@@ -577,8 +557,8 @@ def test_nearest_idle_agv_takes_an_inserted_task(near):
 
 
 # ---------------------------------------------------------------------- errors
-def test_bad_actions_raise():
-    core = make(CONFLICT_ROWS, n_agvs=2)
+def test_bad_actions_raise(make_core):
+    core = make_core(CONFLICT_ROWS, n_agvs=2)
     with pytest.raises(ValueError, match=r"shape"):
         core.step(np.zeros((1, 3), dtype=np.int64))
     with pytest.raises(ValueError, match=r"shape"):
@@ -589,27 +569,27 @@ def test_bad_actions_raise():
     assert core.t[0] == 0  # nothing was stepped
 
 
-def test_too_many_agvs_raise():
+def test_too_many_agvs_raise(make_core):
     layout = Layout.from_rows(list(CONFLICT_ROWS))  # 13 non-I/O free cells
-    GridCore(layout, GridConfig(n_agvs=13))
+    make_core(layout, seed=None, n_agvs=13)
     with pytest.raises(LayoutError, match=r"n_agvs=14"):
-        GridCore(layout, GridConfig(n_agvs=14))
+        make_core(layout, seed=None, n_agvs=14)
 
 
-def test_bad_config_and_envs_raise():
+def test_bad_config_and_envs_raise(make_core):
     layout = Layout.from_rows(list(CONFLICT_ROWS))
     with pytest.raises(ValueError, match=r"n_envs"):
-        GridCore(layout, GridConfig(n_agvs=1), n_envs=0)
+        make_core(layout, n_envs=0, seed=None, n_agvs=1)
     with pytest.raises(ValueError, match=r"'max_steps'"):
-        GridCore(layout, GridConfig(max_steps=0))
+        make_core(layout, seed=None, max_steps=0)
     with pytest.raises(ValueError, match=r"'n_agvs'"):
-        GridCore(layout, GridConfig(n_agvs=0))
+        make_core(layout, seed=None, n_agvs=0)
     with pytest.raises(TaskError, match=r"input point"):
-        GridCore(layout, GridConfig(n_agvs=1, tasks=TaskConfig(inbound_fraction=0.5)))
+        make_core(layout, seed=None, n_agvs=1, tasks=TaskConfig(inbound_fraction=0.5))
 
 
-def test_bad_event_arguments_raise():
-    core = make(CONFLICT_ROWS, n_agvs=2)
+def test_bad_event_arguments_raise(make_core):
+    core = make_core(CONFLICT_ROWS, n_agvs=2)
     with pytest.raises(ValueError, match=r"env 1"):
         core.fail_agv(1, 0)
     with pytest.raises(ValueError, match=r"agv 2"):
@@ -730,8 +710,8 @@ def test_auto_reset_of_one_env_leaves_the_others_alone():
     np.testing.assert_array_equal(phases[0], phases[1])
 
 
-def test_observe_after_set_io_shows_the_new_target():
-    core = make(IO_ROWS, n_agvs=1)
+def test_observe_after_set_io_shows_the_new_target(make_core, place):
+    core = make_core(IO_ROWS, n_agvs=1)
     place(core, 0, [(0, 3)])
     act(core, WE)  # at the pick cell, heading to output 0
     core.set_io(0, 0, False)
@@ -740,8 +720,8 @@ def test_observe_after_set_io_shows_the_new_target():
     np.testing.assert_allclose(target, [0.0, 1.0])  # output 1 at (0, 6)
 
 
-def test_an_agv_parking_where_another_breaks_down_picks_another_cell():
-    core = make(CONFLICT_ROWS, n_agvs=2)
+def test_an_agv_parking_where_another_breaks_down_picks_another_cell(make_core, place):
+    core = make_core(CONFLICT_ROWS, n_agvs=2)
     place(core, 0, [(2, 0), (0, 3)])
     core.phase[0, 0] = PARK
     core.target[0, 0] = cell(core, 0, 3)  # heading to park where AGV 1 stands
@@ -750,8 +730,8 @@ def test_an_agv_parking_where_another_breaks_down_picks_another_cell():
     assert core.layout.passable[core.target[0, 0]]
 
 
-def test_float_actions_and_bad_reset_masks_are_refused():
-    core = make(CONFLICT_ROWS, n_agvs=2)
+def test_float_actions_and_bad_reset_masks_are_refused(make_core):
+    core = make_core(CONFLICT_ROWS, n_agvs=2)
     with pytest.raises(ValueError, match="integers"):
         core.step(np.array([[1.7, 0.0]]))
     with pytest.raises(ValueError, match="boolean mask"):
