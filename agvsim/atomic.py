@@ -59,3 +59,45 @@ def read_bytes(path: Path, what: str, error: type[Exception]) -> bytes:
         return path.read_bytes()
     except OSError as err:
         raise error(f"{path}: cannot read {what}: {err.strerror or err}") from None
+
+
+class OutputError(ValueError):
+    """An output path that cannot be written; one line naming the flag and the path."""
+
+
+def check_writable(path: str | os.PathLike, flag: str, *, folder: bool = False) -> Path:
+    """Refuse, before any work, an output that could not be written later: one :class:`OutputError`.
+
+    ``path`` is a file to write (``folder=False``) or a folder to write files into. It may not
+    exist yet: then its nearest existing ancestor must be a folder this process can create a
+    file in (the folders between are made when the output is written). The folder is probed
+    with an anonymous temp file, which leaves nothing behind, so a read-only file system or
+    ``/proc`` fails even for root; a path under a regular file, and a file where a folder is
+    wanted (or the other way round), fail before that.
+
+    Returns ``path`` as a ``Path``.
+    """
+    path = Path(path)
+    if path.exists():
+        if folder and not path.is_dir():
+            raise OutputError(f"{flag}: cannot write into {path}: it is a file, not a folder")
+        if not folder and path.is_dir():
+            raise OutputError(f"{flag}: cannot write {path}: it is a folder (give a file name)")
+        _probe(path if folder else path.parent, path, flag)
+        return path
+    ancestor = path.parent
+    while not ancestor.exists() and ancestor != ancestor.parent:
+        ancestor = ancestor.parent
+    if not ancestor.is_dir():
+        raise OutputError(f"{flag}: cannot write {path}: {ancestor} is a file, not a folder")
+    _probe(ancestor, path, flag)
+    return path
+
+
+def _probe(folder: Path, path: Path, flag: str) -> None:
+    """Create (and drop) an unnamed file in ``folder``, or one :class:`OutputError` for ``path``."""
+    try:
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError:
+        raise OutputError(f"{flag}: cannot write {path}: folder {folder} is not writable") from None

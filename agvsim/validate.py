@@ -37,10 +37,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .atomic import write_atomic, write_text_atomic
+from .atomic import check_writable, write_atomic, write_text_atomic
 from .episode import Hook, clock, make_world, run_episodes, tasks_per_episode
 from .grid import GridConfig
-from .typed import check, setting
+from .typed import FOLDER_NAME, check, is_folder_name, setting
 
 RUNGS = (
     "grid",
@@ -325,7 +325,8 @@ class ValidateConfig:
     seed: int = setting(0, ge=0)
     scenario: str | None = None
     rungs: tuple[str, ...] = RUNGS
-    name: str | None = None
+    name: str | None = setting(None, test=is_folder_name, says=FOLDER_NAME)
+    """Report folder name (default: the checkpoint's file stem or the policy); stays inside ``out_dir``."""
     out_dir: str = "renders/validate"
     workers: int = setting(2, ge=1)
     chunk: int | None = setting(None, ge=1)
@@ -353,13 +354,13 @@ def run_validation(cfg: ValidateConfig) -> dict:
 
         load(cfg.scenario)  # a bad file fails here, before any process starts
     rungs = ("grid", *[r for r in RUNGS if r in cfg.rungs and r != "grid"])
+    out = check_writable(Path(cfg.out_dir) / report_name(cfg), "--out-dir", folder=True)
     _, layout, config = resolve_actor(
         cfg.policy,
         cfg.checkpoint,
         None if cfg.checkpoint else cfg.layout,
         None if cfg.checkpoint else GridConfig(n_agvs=cfg.n_agvs),
     )
-    name = cfg.name or (Path(cfg.checkpoint).stem if cfg.checkpoint else cfg.policy or "random")
     common = {
         "policy": cfg.policy,
         "checkpoint": cfg.checkpoint,
@@ -396,7 +397,6 @@ def run_validation(cfg: ValidateConfig) -> dict:
             for r in results
         },
     }
-    out = Path(cfg.out_dir) / name
     out.mkdir(parents=True, exist_ok=True)
     _plot(report, out / "move_durations.png")
     physics = [rung for rung in rungs if rung not in BATCHED_RUNGS]
@@ -408,6 +408,11 @@ def run_validation(cfg: ValidateConfig) -> dict:
     return report
 
 
+def report_name(cfg: ValidateConfig) -> str:
+    """The report's folder under ``cfg.out_dir``: ``cfg.name``, or the checkpoint's file stem or the policy."""
+    return cfg.name or (Path(cfg.checkpoint).stem if cfg.checkpoint else cfg.policy or "random")
+
+
 def _filmed_rung(cfg: ValidateConfig, rungs: Sequence[str]) -> str:
     """``cfg.video_rung`` when it was run, else the highest of the physics ``rungs`` that were."""
     return cfg.video_rung if cfg.video_rung in rungs else rungs[-1]
@@ -417,7 +422,7 @@ def film(cfg: ValidateConfig, layout, config: GridConfig, rung: str, path: Path)
     """Film episode 0 of ``rung``: the grid raster of the world's cells beside the physics, as the
     actor drives it (the same seed as the report, so the same start cells, tasks and noise)."""
     from .actors import resolve_actor
-    from .render.physics_rollout import render_physics_rollout
+    from .render.physics_film import render_physics_rollout
 
     world = build_world(rung, layout, config, 1, cfg.seed)
     own = cfg.checkpoint is not None  # a checkpoint brings its own layout and config

@@ -98,11 +98,11 @@ def render(
         None if checkpoint is not None else GridConfig(n_agvs=n_agvs, max_steps=max_steps, lifelong=lifelong)
     )
     lay = None if checkpoint is not None else layout
-    out = out or Path("renders") / f"{world}-rollout.mp4"
+    out = _writable_video(out or Path("renders") / f"{world}-rollout.mp4", gif)
     if world != "grid" and steps is None and video_seconds is None and tasks is None:
         steps = PHYSICS_STEPS
     if world == "grid":
-        from ..render.rollout import render_grid_rollout
+        from ..render.grid_film import render_grid_rollout
 
         result = render_grid_rollout(
             lay, config, policy=name, steps=steps, seed=seed, out=out, fps=fps or 8, gif=gif,
@@ -113,7 +113,7 @@ def render(
         from ..render.egl import ensure_egl
 
         ensure_egl()  # before mujoco is imported
-        from ..render.physics_rollout import render_physics_rollout
+        from ..render.physics_film import render_physics_rollout
 
         result = render_physics_rollout(
             lay, config, policy=name, steps=steps, seed=seed, out=out, fps=fps or 20, width=width,
@@ -127,6 +127,19 @@ def render(
         print_pairs(
             f"render {result['path']}", {k: v for k, v in result.items() if k != "path"}, as_json=False
         )
+
+
+def _writable_video(out: Path, gif: bool) -> Path:
+    """``out``, once its suffix names a video format and it (and the GIF beside it) can be written."""
+    from ..atomic import check_writable
+    from ..render.grid_film import video_outputs
+    from ..render.video import FORMATS
+
+    if out.suffix.lower() not in FORMATS:
+        raise UsageError(f"--out {out}: a video file ends in {' or '.join(FORMATS)}")
+    for path in filter(None, video_outputs(out, gif)[:2]):
+        check_writable(path, "--out")
+    return out
 
 
 def _render_trace(trace: Path, world: str, out: Path | None, *, fps, **options) -> dict:
@@ -146,7 +159,7 @@ def _render_trace(trace: Path, world: str, out: Path | None, *, fps, **options) 
             f"--follow-agv must be an AGV from 0 to {saved.config.n_agvs - 1} of the trace, "
             f"got {options['follow_agv']}"
         )
-    out = out or Path("renders") / f"{kind}-trace.mp4"
+    out = _writable_video(out or Path("renders") / f"{kind}-trace.mp4", options["gif"])
     names = ("steps", "video_seconds", "tasks", "gif", "progress", "width", "height")
     common = {k: options[k] for k in names}
     if kind == "grid":
@@ -177,7 +190,7 @@ def bench_render(
     from ..render.egl import ensure_egl
 
     ensure_egl()
-    from ..render.physics_rollout import bench_render as run
+    from ..render.physics_film import bench_render as run
 
     result = run(width=width, height=height, wall_seconds=wall_seconds, n_agvs=n_agvs)
     rows = [{"source": name, **result[name]} for name in ("physics_top", "grid")]

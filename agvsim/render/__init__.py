@@ -5,24 +5,24 @@ encoded by the ffmpeg binary of ``imageio-ffmpeg``. The physics renderer reads t
 :mod:`~agvsim.render.palette`, so grid and physics videos of one seed look alike.
 
 The physics renderer (:mod:`~agvsim.render.physics_view`: :class:`PhysicsView`; and
-:mod:`~agvsim.render.physics_rollout`: :func:`render_physics_rollout`, :func:`bench_render`)
+:mod:`~agvsim.render.physics_film`: :func:`render_physics_rollout`, :func:`bench_render`)
 renders with MuJoCo through EGL (:mod:`~agvsim.render.egl`); it is imported on first use, so
 ``import agvsim.render`` stays free of mujoco and OpenGL.
 """
 
+from .compose import pad_frame, side_by_side
 from .egl import RenderUnavailable, check_egl, ensure_egl
-from .frames import pad_frame, side_by_side
+from .grid_film import render_grid_rollout
 from .grid_raster import GridRasterizer, TrailRecorder
 from .palette import STATE_COLORS, STATE_NAMES, agv_states, rgb8
-from .rollout import render_grid_rollout
 from .video import VideoWriter, read_video
 
 _PHYSICS = {
     "PhysicsView": "physics_view",
-    "FrameTap": "physics_rollout",
-    "bench_render": "physics_rollout",
-    "render_physics_rollout": "physics_rollout",
-    "side_by_side_size": "physics_rollout",
+    "FrameTap": "physics_film",
+    "bench_render": "physics_film",
+    "render_physics_rollout": "physics_film",
+    "side_by_side_size": "physics_film",
 }
 
 

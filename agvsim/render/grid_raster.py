@@ -19,7 +19,7 @@ from PIL import Image, ImageDraw, ImageFont
 
 from ..layout import Cell, Layout
 from . import palette as pal
-from .frames import BLOCK, round_up
+from .compose import BLOCK, round_up
 
 _SUPERSAMPLE = 4  # sprites are drawn this much larger, then box-filtered: smooth discs, cheap frames
 _ON_DUTY = (pal.TO_SHELF, pal.TO_IO, pal.PARKING)

@@ -25,7 +25,7 @@ from ..episode import Hook
 from ..grid import GridConfig
 from ..layout import Layout
 from ..physics.config import PhysicsConfig
-from .frames import side_by_side as compose_side_by_side
+from .compose import side_by_side as compose_side_by_side
 from .grid_raster import GridRasterizer, TrailRecorder
 from .physics_view import PhysicsView
 from .video import VideoWriter
@@ -115,7 +115,7 @@ def render_physics_rollout(
 ) -> dict:
     """Run one seeded physics episode and write its video; returns what was written and how fast.
 
-    The episode is :func:`~agvsim.render.rollout.render_grid_rollout`'s (the same actor from
+    The episode is :func:`~agvsim.render.grid_film.render_grid_rollout`'s (the same actor from
     :mod:`agvsim.actors`, episode 0 of ``seed`` by the seed rule, so the same start cells, tasks
     and assignment) played by the episode runner with every move driven in MuJoCo by a
     :class:`~agvsim.physics.world.PhysicsCore`. Filming is a hook: frames come from simulated
@@ -156,7 +156,7 @@ def render_physics_rollout(
     from ..episode import Stop, run_episodes
     from ..physics.world import PhysicsCore
     from ..progress import progress as show_progress
-    from .rollout import check_duration, check_gif_scale, frame_limit, gif_writer, video_outputs
+    from .grid_film import check_duration, check_gif_scale, frame_limit, gif_writer, video_outputs
 
     if fps <= 0 or speed <= 0:
         raise ValueError(f"fps and speed must be > 0, got fps={fps}, speed={speed}")

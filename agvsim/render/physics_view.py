@@ -27,7 +27,7 @@ up to over 1.6 on the floor, which washes colours out; the AGV lids also get no 
 highlight. The model's own lights and materials are not touched.
 
 Rollout videos, the simulation tap and the render benchmark are in
-:mod:`agvsim.render.physics_rollout`.
+:mod:`agvsim.render.physics_film`.
 """
 
 from __future__ import annotations
@@ -44,8 +44,8 @@ from ..physics import names as N
 from ..physics.config import PhysicsConfig
 from ..physics.frames import cell_to_xy
 from . import palette as pal
+from .compose import BLOCK
 from .egl import RenderUnavailable, egl_context_class
-from .frames import BLOCK
 
 CAMERAS = ("top", "perspective", "follow", "track")
 """Camera choices: the orthographic top view of the whole warehouse, the angled overview, the

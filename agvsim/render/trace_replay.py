@@ -30,9 +30,9 @@ import numpy as np
 from ..episode import EVENTS
 from ..progress import progress as show_progress
 from ..traces import SavedTrace
-from .frames import side_by_side as compose_side_by_side
+from .compose import side_by_side as compose_side_by_side
+from .grid_film import check_duration, check_gif_scale, frame_limit, gif_writer, video_outputs
 from .grid_raster import GridRasterizer, TrailRecorder
-from .rollout import check_duration, check_gif_scale, frame_limit, gif_writer, video_outputs
 from .video import VideoWriter
 
 _CONFLICT, _TASK_DONE = EVENTS.index("conflict"), EVENTS.index("task_done")
@@ -120,7 +120,7 @@ def render_grid_trace(
 ) -> dict:
     """Write the grid video of a saved trace (one frame per step); returns what was written.
 
-    Args and the returned dict are those of :func:`~agvsim.render.rollout.render_grid_rollout`
+    Args and the returned dict are those of :func:`~agvsim.render.grid_film.render_grid_rollout`
     (``metrics`` are the recorded ones), plus ``trace`` (the file) and ``actor``.
     """
     check_duration(steps, video_seconds, tasks)
@@ -180,7 +180,7 @@ def render_physics_trace(
     """Write the physics video of a saved trace with poses (kinematic replay; module docstring).
 
     Args and the returned dict are those of
-    :func:`~agvsim.render.physics_rollout.render_physics_rollout`: a video of ``T`` simulated
+    :func:`~agvsim.render.physics_film.render_physics_rollout`: a video of ``T`` simulated
     seconds has ``1 + floor(T * fps / speed)`` frames; plus ``trace`` (the file) and ``actor``.
     """
     import mujoco

@@ -26,7 +26,7 @@ import numpy as np
 from PIL import Image
 
 from ..atomic import sync_directory
-from .frames import pad_frame
+from .compose import pad_frame
 
 FORMATS = {".mp4": "mp4", ".gif": "gif"}
 

@@ -18,7 +18,7 @@ from agvsim.policies import ShortestPath
 from agvsim.render import palette as pal
 from agvsim.render import read_video
 from agvsim.render.egl import RenderUnavailable, check_egl, ensure_egl
-from agvsim.render.physics_rollout import FrameTap, bench_render, render_physics_rollout, side_by_side_size
+from agvsim.render.physics_film import FrameTap, bench_render, render_physics_rollout, side_by_side_size
 from agvsim.render.physics_view import PhysicsView
 
 
