@@ -76,6 +76,10 @@ def evaluate(
     if checkpoint is None and policy is None:
         raise UsageError("evaluate needs --checkpoint F (a trained policy) or --policy NAME")
     name = one_actor(policy, checkpoint, default=None)
+    if save_trace is not None:
+        from ..atomic import check_writable
+
+        check_writable(save_trace, "--save-trace")
     if checkpoint is not None:
         cfg, net, lay = load_trained(checkpoint)
         grid = cfg.grid

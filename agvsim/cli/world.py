@@ -34,7 +34,9 @@ def layout_save(out: Path, layout: str = "paper") -> None:
         out: Destination file (.toml or .json).
         layout: Preset name or layout file to save (a file is converted).
     """
-    save_layout(resolve_layout(layout), out)
+    from ..atomic import check_writable
+
+    save_layout(resolve_layout(layout), check_writable(out, "--out"))
     print(f"wrote {out}")
 
 
