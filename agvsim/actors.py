@@ -1,7 +1,9 @@
 """The one place that turns a name or a checkpoint path into an :class:`~agvsim.episode.Actor`.
 
-``--policy NAME`` looks ``NAME`` up in a registry of actor factories; ``--checkpoint F`` loads a
-trained policy (:class:`agvsim.rl.actor.CheckpointActor`). Built in: ``random`` (a uniformly
+``--policy NAME`` looks ``NAME`` up in a registry of actor factories; ``--checkpoint F`` goes to
+the one registered checkpoint loader (:func:`register_checkpoint_loader`; ``agvsim.rl`` registers
+:func:`agvsim.rl.actor.load_checkpoint_actor` when it is imported, which happens the first time a
+checkpoint is asked for, so this floor never imports the learning code). Built in: ``random`` (a uniformly
 random allowed move) and ``shortest-path`` (:class:`agvsim.policies.ShortestPath` on the fleet
 view, routing around AGVs that stand still). Other modules add theirs with
 :func:`register_actor`; the planners (``agvsim.planners``) are loaded the first time a name is
@@ -28,9 +30,14 @@ from .policies import ShortestPath, random_masked
 from .seeding import RowGenerators
 
 ActorFactory = Callable[[Layout, GridConfig], Actor]
+CheckpointLoader = Callable[..., "Resolved"]
+"""``loader(checkpoint, greedy=True)``: the trained actor of a checkpoint file with its layout and config."""
 
 PLUGINS = ("agvsim.planners",)
 """Modules imported (once) when a name is not registered: they register their actors on import."""
+
+CHECKPOINT_PLUGIN = "agvsim.rl.actor"
+"""The module imported (once) when a checkpoint is asked for and no loader is registered yet."""
 
 
 class ActorError(ValueError):
@@ -39,6 +46,7 @@ class ActorError(ValueError):
 
 _REGISTRY: dict[str, ActorFactory] = {}
 _plugins_loaded = False
+_checkpoint_loader: CheckpointLoader | None = None
 
 
 def register_actor(name: str, factory: ActorFactory, replace: bool = False) -> None:
@@ -83,6 +91,21 @@ def make_actor(name: str, layout: Layout, config: GridConfig) -> Actor:
     return factory(layout, config)
 
 
+def register_checkpoint_loader(loader: CheckpointLoader) -> None:
+    """Make ``--checkpoint F`` resolve through ``loader(F, greedy=...)`` (one loader; the last wins)."""
+    global _checkpoint_loader
+    _checkpoint_loader = loader
+
+
+def load_checkpoint_actor(checkpoint: str | Path, greedy: bool = True) -> Resolved:
+    """The trained actor of ``checkpoint`` with the layout and grid config it was trained on."""
+    if _checkpoint_loader is None:
+        importlib.import_module(CHECKPOINT_PLUGIN)
+    if _checkpoint_loader is None:
+        raise ActorError(f"no checkpoint loader registered ({CHECKPOINT_PLUGIN} registers none)")
+    return _checkpoint_loader(checkpoint, greedy=greedy)
+
+
 class Resolved(NamedTuple):
     """An actor with the warehouse and grid config it must run in."""
 
@@ -115,16 +138,14 @@ def resolve_actor(
         lay = resolve_layout("paper" if layout is None else layout)
         config = config or GridConfig()
         return Resolved(make_actor(policy or "random", lay, config), lay, config)
-    from .rl.actor import CheckpointActor
-
-    actor = CheckpointActor.load(checkpoint, greedy=greedy)
-    if layout is not None and resolve_layout(layout) != actor.layout:
+    trained = load_checkpoint_actor(checkpoint, greedy=greedy)
+    if layout is not None and resolve_layout(layout) != trained.layout:
         raise ActorError(
-            f"checkpoint {checkpoint} was trained on layout '{actor.layout.name}'; leave layout unset to use it"
+            f"checkpoint {checkpoint} was trained on layout '{trained.layout.name}'; leave layout unset to use it"
         )
-    if config is not None and config != actor.cfg.grid:
+    if config is not None and config != trained.config:
         raise ActorError(f"checkpoint {checkpoint} carries its own grid config; leave config unset to use it")
-    return Resolved(actor, actor.layout, actor.cfg.grid)
+    return trained
 
 
 # ---------------------------------------------------------------------- built-in actors

@@ -12,6 +12,7 @@ from .actors import resolve_actor
 from .episode import Actor, Stop, World, make_world, run_episodes
 from .grid import GridConfig
 from .layout import Layout
+from .runspec import RunSpec
 
 
 def rollout(
@@ -32,8 +33,14 @@ def rollout(
     The grid world plays them in one batch, physics one after another. The world and the actor
     draw from generators seeded by ``(seed, k)``, so the same call gives the same numbers.
     """
+    act, lay, cfg = resolve_actor(policy, checkpoint, layout, config, actor=actor)
+    return play(RunSpec(lay, cfg, world, seed, act, policy, checkpoint), episodes, stop=stop)
+
+
+def play(spec: RunSpec, episodes: int = 1, stop: Stop | None = None) -> list[dict[str, float]]:
+    """Run ``episodes`` episodes of a resolved run spec (its actor, layout, config, world and seed)
+    and return their metrics, episode by episode."""
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
-    act, lay, cfg = resolve_actor(policy, checkpoint, layout, config, actor=actor)
-    env = make_world(world, lay, cfg, episodes)
-    return run_episodes(env, act, episodes, seed=seed, stop=stop).metrics
+    env = make_world(spec.world, spec.layout, spec.config, episodes)
+    return run_episodes(env, spec.actor, episodes, seed=spec.seed, stop=stop).metrics

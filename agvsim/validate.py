@@ -355,7 +355,7 @@ def run_validation(cfg: ValidateConfig) -> dict:
         load(cfg.scenario)  # a bad file fails here, before any process starts
     rungs = ("grid", *[r for r in RUNGS if r in cfg.rungs and r != "grid"])
     out = check_writable(Path(cfg.out_dir) / report_name(cfg), "--out-dir", folder=True)
-    _, layout, config = resolve_actor(
+    actor, layout, config = resolve_actor(  # a checkpoint is read here, once per process
         cfg.policy,
         cfg.checkpoint,
         None if cfg.checkpoint else cfg.layout,
@@ -401,7 +401,7 @@ def run_validation(cfg: ValidateConfig) -> dict:
     _plot(report, out / "move_durations.png")
     physics = [rung for rung in rungs if rung not in BATCHED_RUNGS]
     if cfg.video and physics:
-        report["video"] = film(cfg, layout, config, _filmed_rung(cfg, physics), out / "episode.mp4")
+        report["video"] = film(cfg, layout, config, _filmed_rung(cfg, physics), out / "episode.mp4", actor)
     write_text_atomic(out / "report.json", json.dumps(report, sort_keys=True, default=_plain) + "\n")
     write_text_atomic(out / "report.md", markdown(report))
     report["out"] = str(out)
@@ -418,15 +418,16 @@ def _filmed_rung(cfg: ValidateConfig, rungs: Sequence[str]) -> str:
     return cfg.video_rung if cfg.video_rung in rungs else rungs[-1]
 
 
-def film(cfg: ValidateConfig, layout, config: GridConfig, rung: str, path: Path) -> dict:
+def film(cfg: ValidateConfig, layout, config: GridConfig, rung: str, path: Path, actor=None) -> dict:
     """Film episode 0 of ``rung``: the grid raster of the world's cells beside the physics, as the
     actor drives it (the same seed as the report, so the same start cells, tasks and noise)."""
     from .actors import resolve_actor
     from .render.physics_film import render_physics_rollout
 
     world = build_world(rung, layout, config, 1, cfg.seed)
-    own = cfg.checkpoint is not None  # a checkpoint brings its own layout and config
-    actor = resolve_actor(cfg.policy, cfg.checkpoint, None if own else layout, None if own else config)[0]
+    if actor is None:  # the actor the report resolved, else a fresh one of the same
+        own = cfg.checkpoint is not None  # a checkpoint brings its own layout and config
+        actor = resolve_actor(cfg.policy, cfg.checkpoint, None if own else layout, None if own else config)[0]
     done = render_physics_rollout(
         layout,
         config,

@@ -18,14 +18,22 @@ import shutil
 import sys
 import textwrap
 from collections.abc import Callable, Mapping, Sequence
-from typing import Any
+from typing import Annotated, Any
 
 import tyro
 
 from ..grid import GridConfig
+from ..runspec import default
 
-N_AGVS: int = GridConfig().n_agvs
-"""The one default fleet size of every command (the grid world's: the paper's first fleet, 5)."""
+N_AGVS: int = default(GridConfig().n_agvs)
+"""The one default fleet size of every command (the grid world's: the paper's first fleet, 5),
+marked as a default (:func:`agvsim.runspec.default`) so that a checkpoint may replace it."""
+MAX_STEPS: int = default(GridConfig().max_steps)
+"""The default episode length of the commands that play episodes (the paper's 50), marked."""
+LAYOUT: str = default("paper")
+"""The default layout of the commands that play episodes (the paper's warehouse), marked."""
+Switch = Annotated[bool, tyro.conf.FlagCreatePairsOff]
+"""A flag that is off unless given (``--lifelong``; no ``--no-lifelong``), so on means the user asked."""
 
 
 class UsageError(ValueError):
@@ -205,7 +213,10 @@ def pop_value(args: list[str], flag: str) -> str | None:
 
 
 __all__ = [
+    "LAYOUT",
+    "MAX_STEPS",
     "N_AGVS",
+    "Switch",
     "HelpShown",
     "UsageError",
     "clean_help",

@@ -6,7 +6,18 @@ from pathlib import Path
 from typing import Literal
 
 from ..metrics import label
-from .args import N_AGVS, UsageError, one_actor, parse, pop_switch, pop_value, positive
+from .args import (
+    LAYOUT,
+    MAX_STEPS,
+    N_AGVS,
+    Switch,
+    UsageError,
+    one_actor,
+    parse,
+    pop_switch,
+    pop_value,
+    positive,
+)
 from .output import console, print_bench, print_json, print_pairs, table
 
 TRAIN_HELP = (
@@ -40,10 +51,10 @@ def evaluate(
     episodes: int = 10,
     seed: int = 0,
     fixed: bool = False,
-    layout: str = "paper",
+    layout: str = LAYOUT,
     n_agvs: int = N_AGVS,
-    max_steps: int = 50,
-    lifelong: bool = False,
+    max_steps: int = MAX_STEPS,
+    lifelong: Switch = False,
     world: Literal["grid", "async-grid", "physics"] = "grid",
     save_trace: Path | None = None,
     json: bool = False,
@@ -58,19 +69,17 @@ def evaluate(
         episodes: Episodes per mode, each a fresh seeded task set.
         seed: Seed of the task sets and of the actor's moves; the same seed gives the same warehouses.
         fixed: Every episode replays one task set: the run's own (what it trained on), or episode 0 of --seed.
-        layout: Preset name or layout file (with --policy; a checkpoint brings its own).
-        n_agvs: AGVs (with --policy).
-        max_steps: Steps per episode (with --policy).
-        lifelong: AGVs keep taking new tasks (with --policy).
+        layout: Preset name or layout file (with --policy; a checkpoint brings its own: leave it out).
+        n_agvs: AGVs (with --policy; a checkpoint brings its own).
+        max_steps: Steps per episode (with --policy; a checkpoint brings its own).
+        lifelong: AGVs keep taking new tasks (with --policy; a checkpoint brings its own mode).
         world: grid, async-grid (random move durations: AGVs out of step), or physics (MuJoCo; slower).
         save_trace: Also save episode 0 (greedy with --checkpoint) to this .npz file, for render --trace.
         json: Print the means per mode and every episode's metrics as JSON instead of a table.
     """
-    from ..actors import resolve_actor
-    from ..grid import GridConfig
-    from ..layout import resolve_layout
     from ..metrics import ROUTE_METRICS, format_metric
-    from ..rl.evaluate import evaluate_actor, evaluate_policy, load_trained, summarise_runs
+    from ..rl.evaluate import evaluate_actor, evaluate_policy, summarise_runs
+    from ..runspec import resolve_run
 
     positive(episodes=episodes, n_agvs=n_agvs, max_steps=max_steps)
     if checkpoint is None and policy is None:
@@ -80,9 +89,13 @@ def evaluate(
         from ..atomic import check_writable
 
         check_writable(save_trace, "--save-trace")
+    spec = resolve_run(
+        policy=name, checkpoint=checkpoint, layout=layout, n_agvs=n_agvs, max_steps=max_steps,
+        lifelong=lifelong, world=world, seed=seed,
+    )  # fmt: skip
+    actor, lay, grid = spec.actor, spec.layout, spec.config
     if checkpoint is not None:
-        cfg, net, lay = load_trained(checkpoint)
-        grid = cfg.grid
+        cfg, net = actor.cfg, actor.net  # the checkpoint, loaded once by the run spec
         task_seed = (cfg.seed if cfg.world_seed is None else cfg.world_seed) if fixed else None
         runs = evaluate_policy(
             cfg, net, episodes=episodes, seed=seed, task_seed=task_seed, layout=lay, world=world
@@ -90,18 +103,12 @@ def evaluate(
         about = {"checkpoint": str(checkpoint), "method": cfg.method, "n_agvs": cfg.grid.n_agvs}
         title = f"{checkpoint}: {cfg.method}, {cfg.grid.n_agvs} AGVs"
     else:
-        grid = GridConfig(n_agvs=n_agvs, max_steps=max_steps, lifelong=lifelong)
-        actor, lay, grid = resolve_actor(name, layout=resolve_layout(layout), config=grid)
         task_seed = seed if fixed else None
         runs = {name: evaluate_actor(actor, lay, grid, episodes, seed, task_seed, world)}
-        about = {"policy": name, "layout": lay.name, "n_agvs": n_agvs}
-        title = f"{name}: {n_agvs} AGVs, layout {lay.name}"
+        about = {"policy": name, "layout": lay.name, "n_agvs": grid.n_agvs}
+        title = f"{name}: {grid.n_agvs} AGVs, layout {lay.name}"
     means = {mode: summarise_runs(results) for mode, results in runs.items()}
-    if save_trace is not None:
-        if checkpoint is not None:  # the network already loaded, acting greedily
-            from ..rl.actor import CheckpointActor
-
-            actor = CheckpointActor(cfg, net, lay, greedy=True, name=f"{checkpoint} ({cfg.method}, greedy)")
+    if save_trace is not None:  # the run spec's actor: a checkpoint's acts greedily
         about["trace"] = str(_save_episode_trace(save_trace, actor, lay, grid, seed, task_seed, world))
     if json:
         print_json(

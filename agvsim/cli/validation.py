@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .args import N_AGVS, UsageError, one_actor, positive
+from .args import LAYOUT, N_AGVS, UsageError, one_actor, positive
 from .output import print_json
 
 
@@ -15,7 +15,7 @@ def validate(
     seed: int = 0,
     scenario: Path | None = None,
     rungs: tuple[str, ...] = (),
-    layout: str = "paper",
+    layout: str = LAYOUT,
     n_agvs: int = N_AGVS,
     name: str | None = None,
     out_dir: Path = Path("renders/validate"),
@@ -44,8 +44,8 @@ def validate(
         scenario: A disruption scenario file (training/scenarios/*.toml), replayed in every rung.
         rungs: Rungs to run besides the grid world (default: all): async-grid lockstep async
             async-reserve sensor-noise actuator-noise variation.
-        layout: Preset name or layout file (with --policy).
-        n_agvs: AGVs (with --policy).
+        layout: Preset name or layout file (with --policy; a checkpoint brings its own).
+        n_agvs: AGVs (with --policy; a checkpoint brings its own).
         name: Report folder name (default: the checkpoint's file name or the policy).
         out_dir: Where report folders go.
         workers: Processes playing chunks of episodes at once (the same report for any number).
@@ -65,11 +65,15 @@ def validate(
     if checkpoint is None and policy is None:
         raise UsageError("validate needs --checkpoint F (a trained policy) or --policy NAME")
     one_actor(policy, checkpoint, default=None)
+    if checkpoint is not None:  # --layout and --n-agvs must fit it (the file is read once per process)
+        from ..runspec import resolve_run
+
+        resolve_run(checkpoint=checkpoint, layout=layout, n_agvs=n_agvs)
     cfg = ValidateConfig(
         policy=policy,
         checkpoint=None if checkpoint is None else str(checkpoint),
-        layout=layout,
-        n_agvs=n_agvs,
+        layout=str(layout),
+        n_agvs=int(n_agvs),
         episodes=episodes,
         seed=seed,
         scenario=None if scenario is None else str(scenario),

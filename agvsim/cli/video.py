@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Literal
 
-from .args import N_AGVS, UsageError, one_actor, positive
+from .args import LAYOUT, MAX_STEPS, N_AGVS, Switch, UsageError, one_actor, positive
 from .output import print_bench, print_pairs
 
 PHYSICS_STEPS = 16
@@ -14,7 +14,7 @@ PHYSICS_STEPS = 16
 
 def render(
     world: Literal["physics", "grid", "side-by-side"] = "physics",
-    layout: str = "paper",
+    layout: str = LAYOUT,
     n_agvs: int = N_AGVS,
     checkpoint: Path | None = None,
     policy: str | None = None,
@@ -27,8 +27,8 @@ def render(
     steps: int | None = None,
     video_seconds: float | None = None,
     tasks: int | None = None,
-    max_steps: int = 50,
-    lifelong: bool = False,
+    max_steps: int = MAX_STEPS,
+    lifelong: Switch = False,
     seed: int = 0,
     out: Path | None = None,
     gif: bool = False,
@@ -44,8 +44,8 @@ def render(
 
     Args:
         world: physics (MuJoCo, EGL), grid (top-down raster, no OpenGL) or side-by-side (both, same seed).
-        layout: Preset name or layout file (ignored with --checkpoint: the run's layout is used).
-        n_agvs: AGVs (ignored with --checkpoint).
+        layout: Preset name or layout file (a checkpoint brings its own: leave it out).
+        n_agvs: AGVs (a checkpoint brings its own: leave it out).
         checkpoint: A trained policy (agvsim train), acting greedily, instead of --policy.
         policy: An actor name: random (masked moves, the default), shortest-path, or a planner.
         camera: top (whole warehouse), perspective, or follow (one AGV, see --follow-agv).
@@ -94,6 +94,12 @@ def render(
     if not 0 <= follow_agv < n_agvs and checkpoint is None:
         raise UsageError(f"--follow-agv must be an AGV from 0 to {n_agvs - 1}, got {follow_agv}")
     name = one_actor(policy, checkpoint)
+    if checkpoint is not None:  # the flags must fit it (agvsim.runspec); the file is read once per process
+        from ..runspec import resolve_run
+
+        resolve_run(
+            checkpoint=checkpoint, layout=layout, n_agvs=n_agvs, max_steps=max_steps, lifelong=lifelong
+        )
     config = (
         None if checkpoint is not None else GridConfig(n_agvs=n_agvs, max_steps=max_steps, lifelong=lifelong)
     )

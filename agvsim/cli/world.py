@@ -8,7 +8,7 @@ from typing import Literal
 from ..layout import resolve_layout, save_layout
 from ..metrics import ROLLOUT_METRICS, format_metric, label
 from ..reward import TERMS
-from .args import N_AGVS, one_actor, positive
+from .args import LAYOUT, MAX_STEPS, N_AGVS, Switch, one_actor, positive
 from .output import console, print_bench, print_json, table
 
 
@@ -65,15 +65,15 @@ def bench_grid(layout: str = "paper", wall_seconds: float = 2.0, seed: int = 0, 
 
 
 def rollout(
-    layout: str = "paper",
+    layout: str = LAYOUT,
     n_agvs: int = N_AGVS,
     seed: int = 0,
     episodes: int = 1,
     policy: str | None = None,
     checkpoint: Path | None = None,
     world: Literal["grid", "physics"] = "grid",
-    max_steps: int = 50,
-    lifelong: bool = False,
+    max_steps: int = MAX_STEPS,
+    lifelong: Switch = False,
     json: bool = False,
 ) -> None:
     """Run seeded episodes of an actor (a policy name or a checkpoint) and print their route metrics.
@@ -81,27 +81,28 @@ def rollout(
     Episode k is episode k of --seed in every command and world, whatever --episodes is.
 
     Args:
-        layout: Preset name or layout file (ignored with --checkpoint: the run's layout is used).
-        n_agvs: AGVs in the warehouse (ignored with --checkpoint).
+        layout: Preset name or layout file (a checkpoint brings its own: leave it out).
+        n_agvs: AGVs in the warehouse (a checkpoint brings its own: leave it out).
         seed: Seed of tasks, start cells and moves.
         episodes: Episodes to run (the grid world runs them in one batch, physics in turn).
         policy: An actor name: random (masked moves, the default), shortest-path, or a planner.
         checkpoint: A trained policy (runs/NAME/checkpoint.pt), acting greedily, instead of --policy.
         world: grid, or physics (MuJoCo; slower).
-        max_steps: Steps per episode (the paper: 50; ignored with --checkpoint).
-        lifelong: AGVs keep taking new tasks (ignored with --checkpoint).
+        max_steps: Steps per episode (the paper: 50; a checkpoint brings its own).
+        lifelong: AGVs keep taking new tasks (a checkpoint brings its own mode).
         json: Print every episode's metrics and their mean as JSON instead of a table.
     """
-    from ..actors import resolve_actor
-    from ..grid import GridConfig
-    from ..rollout import rollout as run
+    from ..rollout import play
+    from ..runspec import resolve_run
 
     positive(n_agvs=n_agvs, episodes=episodes, max_steps=max_steps)
     name = one_actor(policy, checkpoint)
-    given = checkpoint is None  # a checkpoint brings its own layout and grid config
-    cfg = GridConfig(n_agvs=n_agvs, max_steps=max_steps, lifelong=lifelong) if given else None
-    actor, lay, cfg = resolve_actor(name, checkpoint, resolve_layout(layout) if given else None, cfg)
-    results = run(lay, cfg, episodes=episodes, seed=seed, world=world, actor=actor)
+    spec = resolve_run(
+        policy=name, checkpoint=checkpoint, layout=layout, n_agvs=n_agvs, max_steps=max_steps,
+        lifelong=lifelong, world=world, seed=seed,
+    )  # fmt: skip
+    actor, lay, cfg = spec.actor, spec.layout, spec.config
+    results = play(spec, episodes)
     if json:
         about = {"layout": lay.name, "policy": actor.name, "checkpoint": checkpoint, "world": world}
         about |= {"n_agvs": cfg.n_agvs, "seed": seed, "max_steps": cfg.max_steps, "lifelong": cfg.lifelong}

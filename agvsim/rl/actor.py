@@ -14,38 +14,17 @@ points at now, so it works from any directory and after the layout file has gone
 from __future__ import annotations
 
 from pathlib import Path
-from typing import NamedTuple
 
 import numpy as np
 import torch
 
-from ..grid import GridCore
+from ..actors import Resolved, register_checkpoint_loader
 from ..layout import Layout
 from ..seeding import RowGenerators
-from .checkpoint import load_checkpoint, load_weights
 from .config import TrainConfig
 from .networks import ActorCritic
+from .policy import TrainedPolicy, load_trained
 from .ppo import PolicyStep
-
-
-class TrainedPolicy(NamedTuple):
-    """What a checkpoint holds for acting: its config, its network (in eval mode) and its layout."""
-
-    cfg: TrainConfig
-    net: ActorCritic
-    layout: Layout
-
-
-def load_trained(checkpoint: str | Path) -> TrainedPolicy:
-    """The config, policy network and embedded layout of a checkpoint (one-line ``CheckpointError``)."""
-    from .train import build_policy
-
-    data = load_checkpoint(checkpoint)
-    cfg, layout = data["config"], data["layout"]
-    net = build_policy(cfg, GridCore(layout, cfg.grid, n_envs=1).spec)
-    load_weights(net, data["model"], checkpoint)
-    net.eval()
-    return TrainedPolicy(cfg, net, layout)
 
 
 def window_length(cfg: TrainConfig) -> int:
@@ -92,3 +71,15 @@ class CheckpointActor:
             self._started = True
         _, actions, _, _ = self._step(mask, self._draw, self.greedy)
         return actions
+
+
+def load_checkpoint_actor(checkpoint: str | Path, greedy: bool = True) -> Resolved:
+    """What ``--checkpoint F`` resolves to (:func:`agvsim.actors.resolve_actor`): the actor of the
+    checkpoint with the layout and grid config it was trained on."""
+    actor = CheckpointActor.load(checkpoint, greedy=greedy)
+    return Resolved(actor, actor.layout, actor.cfg.grid)
+
+
+register_checkpoint_loader(load_checkpoint_actor)
+
+__all__ = ["CheckpointActor", "TrainedPolicy", "load_checkpoint_actor", "load_trained", "window_length"]

@@ -123,6 +123,11 @@ def _check_fields(data: dict, path: Path) -> None:
             raise CheckpointError(
                 f"{path}: checkpoint field 'model' holds {type(tensor).__name__} at {name!r}, expected tensors"
             )
+        if tensor.is_floating_point() and not bool(torch.isfinite(tensor).all()):
+            # A network with a NaN or infinite weight acts as if every move were masked: refuse it.
+            raise CheckpointError(
+                f"{path}: checkpoint weight {name!r} holds NaN or infinite values (a diverged run)"
+            )
     nested = {
         "optimizer": {"state": dict, "param_groups": list},
         "layout": {"data": dict, "sha256": str},

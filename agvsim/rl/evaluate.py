@@ -20,8 +20,9 @@ from ..episode import Actor, World, make_world, run_episodes
 from ..grid import GridConfig
 from ..layout import Layout, resolve_layout
 from ..metrics import ROUTE_METRICS
-from .actor import CheckpointActor, TrainedPolicy, load_trained
+from .actor import CheckpointActor
 from .config import TrainConfig
+from .policy import TrainedPolicy, load_trained
 
 __all__ = [
     "ROUTE_METRICS",

@@ -17,10 +17,10 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 import torch
 
-from ..grid import GridCore
 from ..layout import Layout
 from ..seeding import next_seed
 from .decisions import collect_decisions, join
+from .policy import build_policy, observation_spec
 from .ppo import Rollout
 
 _CACHE: dict = {}  # per worker process: the world and network of the run it serves
@@ -32,7 +32,7 @@ class PhysicsPool:
     def __init__(self, layout: Layout, cfg):
         self.layout, self.cfg = layout, cfg
         self.n_envs, self.n_agvs = cfg.n_envs, cfg.grid.n_agvs
-        self.spec = GridCore(layout, cfg.grid, n_envs=1).spec
+        self.spec = observation_spec(cfg.grid)
         self.rng = np.random.default_rng()
         """Draws each rollout's batch seed (restored by a resumed run, as the grid's is)."""
         self._pool = None
@@ -73,7 +73,6 @@ class PhysicsPool:
 def physics_episode(job: dict) -> Rollout:
     """Play one training episode in asynchronous physics (top level, so that processes can pickle it)."""
     from ..episode import make_world
-    from .train import build_policy
 
     cfg = job["cfg"]
     if _CACHE.get("cfg") != cfg:  # the first job of a run in this process

@@ -52,6 +52,7 @@ from .config import TrainConfig, to_dict
 from .decisions import collect_decisions
 from .networks import ActorCritic
 from .physics_pool import PhysicsPool
+from .policy import build_policy
 from .ppo import collect, update
 from .runlock import RunLock
 
@@ -88,17 +89,6 @@ def _initialise(net: ActorCritic, cfg: TrainConfig, layout: Layout) -> None:
             f"the run uses '{layout.name}'"
         )
     load_weights(net, data["model"], cfg.init)
-
-
-def build_policy(cfg: TrainConfig, spec) -> ActorCritic:
-    return ActorCritic(
-        spec,
-        cfg.grid.n_agvs,
-        recurrent=cfg.method == "lstm",
-        shared=cfg.shared,
-        hidden=cfg.hidden,
-        seed=cfg.seed,
-    )
 
 
 class Trainer:
