@@ -246,9 +246,13 @@ def run_compare(
 
     log = log or (lambda line: None)
     plan: dict[tuple[str, int], tuple[Layout, GridConfig, list[ActorSpec]]] = {}
+    sweep_layout = resolve_layout(cfg.sweep_layout)
+    for n in cfg.sweep_fleets:  # every fleet is checked before the first case runs
+        sweep_layout.check_fleet(n, "--sweep-n-agvs")
     for name in cfg.layouts:
         layout = resolve_layout(name)
         for n in cfg.fleets:
+            layout.check_fleet(n, "--n-agvs")
             specs = [_planner(p) for p in cfg.planners if p != "cbs" or n <= cfg.cbs_max_agvs]
             plan[(layout.name, n)] = (layout, GridConfig(n_agvs=n, max_steps=cfg.max_steps), specs)
     for path in cfg.checkpoints:
@@ -271,7 +275,7 @@ def run_compare(
             cases.append(case)
             log(f"compare {lay_name} {n} AGVs {name}: {time.perf_counter() - begin:.1f} s")
     sweep = []
-    layout = resolve_layout(cfg.sweep_layout)
+    layout = sweep_layout
     for n in cfg.sweep_fleets:
         for name in cfg.sweep_planners:
             if (

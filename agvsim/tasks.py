@@ -203,14 +203,14 @@ class TaskGenerator:
     :func:`shelf_popularity`, kinds inbound with probability ``inbound_fraction``, I/O point
     left to the world (``io == -1``), and release ``(i // batch_size) * batch_interval`` for the
     ``i``-th task. With ``cfg.csv`` the order log is loaded once and repeated for every env
-    (the generator settings are then ignored). Only the ``rng`` passed in is used, so a seed
-    reproduces the tasks.
+    (the generator settings are then ignored); with ``max_steps`` its releases must fall inside
+    the episode. Only the ``rng`` passed in is used, so a seed reproduces the tasks.
     """
 
-    def __init__(self, layout: Layout, cfg: TaskConfig, n_agvs: int):
+    def __init__(self, layout: Layout, cfg: TaskConfig, n_agvs: int, max_steps: int | None = None):
         cfg.validate()
         self.layout, self.cfg = layout, cfg
-        self.csv_batch = load_task_csv(cfg.csv, layout) if cfg.csv is not None else None
+        self.csv_batch = load_task_csv(cfg.csv, layout, max_steps) if cfg.csv is not None else None
         if self.csv_batch is not None:
             return
         if not _is_int(n_agvs) or n_agvs < 1:
@@ -273,13 +273,14 @@ def concat(batches: list[TaskBatch]) -> TaskBatch:
 
 
 # ---------------------------------------------------------------------- CSV order logs
-def load_task_csv(path: str | os.PathLike, layout: Layout) -> TaskBatch:
+def load_task_csv(path: str | os.PathLike, layout: Layout, max_steps: int | None = None) -> TaskBatch:
     """Tasks from an order log, as a batch of one env, sorted (stably) by release.
 
     The CSV has a header row (names are case- and space-insensitive; unknown columns such as
     order ids are ignored, so real logs load as they are) and one task per row:
 
-    - ``release`` (required): integer step (0 to 2**31 - 1) at which the task becomes available;
+    - ``release`` (required): integer step (0 to 2**31 - 1, and below ``max_steps`` when given:
+      a task released once the episode is over could never be taken) at which it becomes available;
     - ``kind``: ``outbound`` (default when the column or value is empty) or ``inbound``;
     - the shelf, either ``shelf`` (id, index into ``layout.shelf_cells``) or ``shelf_row`` and
       ``shelf_col`` (a shelf cell);
@@ -296,7 +297,7 @@ def load_task_csv(path: str | os.PathLike, layout: Layout) -> TaskBatch:
             records = [(n, row) for n, row in _records(csv.reader(fh)) if any(v.strip() for v in row)]
     except (OSError, UnicodeDecodeError, csv.Error) as err:
         raise TaskError(f"{name}: cannot read task file: {err}") from None
-    parser = _TaskCsv(name, layout, records)
+    parser = _TaskCsv(name, layout, records, max_steps)
     tasks = np.array([parser.task(line, row) for line, row in records[1:]], dtype=np.int64).T[:, None]
     order = np.argsort(tasks[3, 0], kind="stable")
     kind, shelf, io, release = tasks[:, :, order]
@@ -306,8 +307,10 @@ def load_task_csv(path: str | os.PathLike, layout: Layout) -> TaskBatch:
 class _TaskCsv:
     """Header checks and per-row parsing of :func:`load_task_csv`, with located errors."""
 
-    def __init__(self, name: str, layout: Layout, records: list[tuple[int, list[str]]]):
-        self.name, self.layout = name, layout
+    def __init__(
+        self, name: str, layout: Layout, records: list[tuple[int, list[str]]], max_steps: int | None = None
+    ):
+        self.name, self.layout, self.max_steps = name, layout, max_steps
         if not records:
             raise self.fail(1, "release", "file is empty; expected a header with 'release' and 'shelf'")
         line, header = records[0]
@@ -368,6 +371,13 @@ class _TaskCsv:
             raise self.fail(line, "release", f"must be >= 0, got {release}")
         if release > _MAX_RELEASE:  # steps are int64 arrays; no episode is anywhere near this long
             raise self.fail(line, "release", f"must be at most {_MAX_RELEASE}, got {release}")
+        if self.max_steps is not None and release >= self.max_steps:
+            raise self.fail(
+                line,
+                "release",
+                f"{release} is past the episode's last step (max_steps = {self.max_steps}: "
+                f"releases 0 to {self.max_steps - 1})",
+            )
         kind_text = get("kind").lower() or "outbound"
         if kind_text not in _KINDS:
             raise self.fail(line, "kind", f"unknown kind {get('kind')!r}; use 'outbound' or 'inbound'")

@@ -7,10 +7,11 @@ import math
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from agvsim.grid import GridConfig
-from agvsim.validate import RUNGS, SUMMARY, Thresholds, ValidateConfig, run_validation, verdict
+from agvsim.validate import RUNGS, SUMMARY, Thresholds, ValidateConfig, markdown, run_validation, verdict
 
 SMALL = dict(policy="shortest-path", layout="small", n_agvs=3, episodes=2, workers=1, video=False)
 
@@ -44,7 +45,26 @@ def test_report_files_are_written_and_agree(report):
     assert saved["rungs"]["lockstep"]["verdict"] == report["rungs"]["lockstep"]["verdict"]
     md = (out / "report.md").read_text()
     assert "| task completion (%) |" in md and "**lockstep**" in md
-    assert (out / "move_durations.png").stat().st_size > 0
+    # The markdown is the JSON's own rendering, and the JSON holds every figure of the report.
+    assert md == markdown(saved)
+    assert saved["rungs"] == json.loads(json.dumps(report["rungs"]))
+    from PIL import Image
+
+    with Image.open(out / "move_durations.png") as png:  # a real figure, 7 x 3.5 in at 100 dpi
+        assert (png.format, png.size) == ("PNG", (700, 350))
+        assert len(np.unique(np.asarray(png.convert("RGB")).reshape(-1, 3), axis=0)) > 2  # axes, histogram
+
+
+def test_throughput_is_tasks_per_hour_of_simulated_time(report):
+    """Throughput is the mean over episodes of tasks done per simulated hour (not per minute)."""
+    for rung in report["rungs"].values():
+        expected = [3600.0 * e["tasks_done"] / e["episode_s"] for e in rung["episodes"]]
+        assert all(e["tasks_done"] > 0 and e["episode_s"] > 0 for e in rung["episodes"])
+        assert rung["summary"]["throughput"] == pytest.approx(sum(expected) / len(expected), rel=1e-12)
+    # The grid's clock is its estimate: steps x step time (cell size over speed).
+    grid = report["rungs"]["grid"]["episodes"]
+    step_time = GridConfig().cell_size / GridConfig().speed
+    assert all(e["episode_s"] == pytest.approx(e["steps"] * step_time) for e in grid)
 
 
 def test_same_seed_gives_the_same_report(report, tmp_path):
@@ -97,12 +117,34 @@ def test_a_scenario_is_replayed_in_every_rung(tmp_path):
     [
         ({"rungs": ("warp",)}, "unknown rung 'warp'"),
         ({"scenario": "nope.toml"}, "nope.toml"),
+        ({"name": "../../etc"}, "field 'name'.*plain folder name"),
+        ({"name": "/etc"}, "field 'name'.*plain folder name"),
+        ({"name": ".."}, "field 'name'.*plain folder name"),
     ],
 )
 def test_bad_input_is_refused_before_anything_runs(tmp_path, changes, message):
     with pytest.raises(ValueError, match=message):
         run_validation(ValidateConfig(**{**SMALL, **changes}, out_dir=str(tmp_path)))
     assert not any(tmp_path.iterdir())
+
+
+def test_an_unwritable_out_dir_is_refused_before_any_rung_runs(tmp_path, monkeypatch, capsys):
+    """A report folder that cannot be made fails in one line, exit 2, before the first episode."""
+    import agvsim.validate as validate_module
+    from agvsim.cli import main
+
+    def never(job):
+        raise AssertionError("a rung ran before the output was checked")
+
+    monkeypatch.setattr(validate_module, "rung_job", never)
+    (tmp_path / "file.txt").write_text("")
+    args = ["validate", "--policy", "shortest-path", "--layout", "small", "--n-agvs", "2", "--no-video"]
+    assert main([*args, "--out-dir", str(tmp_path / "file.txt" / "sub")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--out-dir" in err and "file.txt is a file, not a folder" in err
+    assert main([*args, "--out-dir", str(tmp_path), "--name", "../../etc"]) == 2
+    assert "'name'" in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file.txt"]
 
 
 def test_each_rung_builds_the_world_it_names():

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from ..atomic import check_writable
 from ..metrics import format_metric
-from .args import N_AGVS, positive
+from .args import N_AGVS, UsageError, positive
 from .output import console, print_bench, print_json, table
 
 
@@ -98,6 +99,9 @@ def compare(
     positive(sweep_steps=sweep_steps)
     if sweep_n_agvs:
         positive(sweep_n_agvs=sweep_n_agvs)
+    if not policy and not checkpoint:
+        raise UsageError("--policy needs at least one actor name (or give --checkpoint): nothing to compare")
+    check_writable(out, "--out", folder=True)
     cfg = CompareConfig(
         layouts=layout,
         fleets=n_agvs,

@@ -46,7 +46,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ..layout import Cell, Layout, LayoutError
+from ..layout import Layout
 from ..metrics import COUNTERS, summarise
 from ..moves import N_MOVES, QUARTER_TURNS, Move
 from ..observation import Observer
@@ -105,13 +105,9 @@ class GridCore(TaskLifecycle):
             raise ValueError(f"n_envs must be >= 1, got {n_envs}")
         self.layout, self.config, self.n_envs, self.autoreset = layout, config, n_envs, autoreset
         n = config.n_agvs
-        kind = layout.kind.reshape(-1)
-        self.start_cells = layout.free_cells[kind[layout.free_cells] != Cell.IO]
-        if n > len(self.start_cells):
-            raise LayoutError(
-                f"n_agvs={n} exceeds the {len(self.start_cells)} free non-I/O cells of layout '{layout.name}'"
-            )
-        self.tasks = TaskGenerator(layout, config.tasks, n)  # bad task settings fail here
+        layout.check_fleet(n)
+        self.start_cells = layout.start_cells
+        self.tasks = TaskGenerator(layout, config.tasks, n, config.max_steps)  # bad task settings fail here
         self.observer = Observer(layout, n, config.max_neighbours)
         self.spec = self.observer.spec
         # Parking candidates: every cell an AGV may wait on, best tier first (Layout.parking_tier);
@@ -416,6 +412,8 @@ class GridCore(TaskLifecycle):
         else:
             self._check_index("insert_task", env, "release", release, None)
             rel = int(release)
+            if rel > np.iinfo(np.int64).max:
+                raise TaskError(f"insert_task: release {rel} is too large (at most {np.iinfo(np.int64).max})")
             if rel < now:
                 raise EventError(f"insert_task: release {rel} is before the current step {now} (env {env})")
         one = lambda v, dt: np.array([[v]], dtype=dt)  # noqa: E731

@@ -23,6 +23,7 @@ from ..atomic import write_text_atomic
 from ..typed import one_line, show, show_key
 from .errors import LayoutError
 from .layout import Layout
+from .limits import check_size
 from .warehouse import PRESETS, config_from_dict
 
 #: Suffixes :func:`load_layout` reads (``.map`` is MovingAI) and :func:`save_layout` writes.
@@ -179,6 +180,7 @@ def load_movingai(path: str | os.PathLike, name: str | None = None) -> Layout:
     if len(lines) < 4 or lines[3].strip() != "map":
         raise LayoutError(f"{path} line 4: expected 'map', got {_quote(lines, 3)}")
     height, width = values["height"], values["width"]
+    check_size(height, width, f"{path} lines 2-3: height {height} and width {width}")
     body = lines[4:]
     while body and not body[-1].strip():
         body.pop()  # trailing blank lines are harmless

@@ -31,6 +31,7 @@ from ..moves import DELTAS, DIRECTIONS, N_MOVES, Move
 from .cells import CHAR_TO_CELL, CHAR_TO_IO, CHARS, IO_CHARS, Cell, IOPoint, where
 from .errors import LayoutError
 from .fields import DTYPE, UNREACHABLE, DistanceFields, bfs, bfs_batched, blocked_table, neighbours
+from .limits import check_size
 from .warehouse import WarehouseConfig, preset, warehouse_rows
 
 __all__ = ["UNREACHABLE", "Layout"]
@@ -61,6 +62,7 @@ class Layout:
     ):
         self.name = name
         self.rows = tuple(rows)
+        check_size(len(self.rows), max(map(len, self.rows), default=0), f"layout '{name}': its rows")
         self.kind, io = _parse_rows(self.rows)
         self.height, self.width = self.kind.shape
         self.io_points: tuple[IOPoint, ...] = tuple(io)
@@ -114,6 +116,19 @@ class Layout:
     def free_cells(self) -> np.ndarray:
         """Flat indices of passable cells, row-major."""
         return np.flatnonzero(self.passable)
+
+    @cached_property
+    def start_cells(self) -> np.ndarray:
+        """Flat indices of the cells an AGV may start on: passable and not an I/O point, row-major."""
+        return self.free_cells[self.kind.reshape(-1)[self.free_cells] != Cell.IO]
+
+    def check_fleet(self, n_agvs: int, name: str = "n_agvs") -> None:
+        """Refuse a fleet larger than :attr:`start_cells` in one :class:`LayoutError` line naming
+        ``name`` (a field or a flag), so that a command can check every fleet before building any."""
+        if n_agvs > len(self.start_cells):
+            raise LayoutError(
+                f"{name}={n_agvs} exceeds the {len(self.start_cells)} free non-I/O cells of layout '{self.name}'"
+            )
 
     @cached_property
     def coords(self) -> np.ndarray:

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from ..typed import check, field_error, read, setting
 from .cells import CHARS, IO_CHARS, Cell, IOPoint, Rect, where
 from .errors import LayoutError
+from .limits import check_size
 
 
 @dataclass(frozen=True)
@@ -58,6 +59,12 @@ class WarehouseConfig:
     def validate(self) -> None:
         """Raise :class:`LayoutError` naming the first field that cannot make a warehouse."""
         check(self, error=LayoutError)
+        check_size(
+            self.height,
+            self.width,
+            f"fields group_rows={self.group_rows}, group_cols={self.group_cols} (with group_depth, "
+            "group_width, aisle_width, border)",
+        )
         if self.one_way and self.border < 1:
             raise field_error(
                 "border", self.border, "at least 1 with one_way: the outer ring carries the loop", LayoutError

@@ -297,6 +297,42 @@ def test_validate_names_the_field(kwargs, field):
         cfg.validate()
 
 
-def test_default_config_is_valid():
-    TaskConfig().validate()
-    TaskConfig(n_tasks=1, batch_size=1, batch_interval=0, inbound_fraction=1.0).validate()
+def test_default_config_is_valid(paper):
+    """The defaults are the paper's single batch: one outbound task per AGV, all released at step
+    0, on shelves of the layout; the extreme valid settings are accepted too."""
+    assert TaskConfig().validate() is None
+    batch = generate_tasks(paper, TaskConfig(), 5, 2, np.random.default_rng(0))
+    assert (batch.n_envs, batch.capacity) == (2, 5) and batch.valid.all()
+    assert (batch.kind == OUTBOUND).all() and (batch.release == 0).all() and (batch.io == -1).all()
+    assert ((batch.shelf >= 0) & (batch.shelf < paper.n_shelves)).all()
+    edge = TaskConfig(n_tasks=1, batch_size=1, batch_interval=0, inbound_fraction=1.0)
+    assert edge.validate() is None
+    depot = Layout.preset("depot")  # has an input point, so all-inbound tasks can be drawn
+    batch = generate_tasks(depot, edge, 3, 1, np.random.default_rng(0))
+    assert batch.capacity == 1 and (batch.kind == INBOUND).all() and (batch.release == 0).all()
+
+
+def test_a_csv_release_past_the_episode_is_refused_naming_the_file_and_line(tmp_path, depot):
+    from agvsim.grid import GridConfig, GridCore
+
+    path = _write(tmp_path, "release,shelf\n0,1\n49,2\n50,3\n")
+    config = GridConfig(n_agvs=2, max_steps=50, tasks=TaskConfig(csv=str(path)))
+    with pytest.raises(
+        TaskError, match=rf"^{path}: line 4, column 'release': 50 is past .*max_steps = 50"
+    ) as err:
+        GridCore(depot, config)
+    assert "\n" not in str(err.value)
+    GridCore(depot, dataclasses.replace(config, max_steps=51))  # 50 falls inside a longer episode
+    assert load_task_csv(path, depot).release.tolist() == [[0, 49, 50]]  # no episode: no bound
+
+
+def test_insert_task_with_an_enormous_release_is_one_task_error(paper):
+    from agvsim.grid import GridConfig, GridCore
+
+    core = GridCore(paper, GridConfig(n_agvs=2))
+    core.reset(seed=0)
+    with pytest.raises(
+        TaskError, match=r"^insert_task: release 10+ is too large \(at most 9223372036854775807\)$"
+    ):
+        core.insert_task(0, shelf=0, release=10**30)
+    core.insert_task(0, shelf=0, release=2**63 - 1)  # the largest step there is still fits

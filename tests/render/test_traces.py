@@ -14,8 +14,8 @@ from agvsim.actors import resolve_actor
 from agvsim.cli import main
 from agvsim.episode import make_world, run_episodes
 from agvsim.grid import GridConfig
-from agvsim.render.grid_raster import GridRasterizer, TrailRecorder
 from agvsim.render.grid_film import GridFrames
+from agvsim.render.grid_raster import GridRasterizer, TrailRecorder
 from agvsim.render.trace_replay import TraceWorld, _pose_at, grid_trace_frames
 from agvsim.render.video import read_video
 from agvsim.traces import TraceError, load_trace, save_trace
