@@ -20,6 +20,7 @@ from ..tasks import TaskError
 from .args import HelpShown, UsageError, parse
 from .learning import bench_train, evaluate, experiment_paper, train
 from .planning import bench_plan, best, compare
+from .signals import Terminated, terminate_as_interrupt
 from .validation import validate
 from .video import bench_render, render
 from .world import bench_grid, bench_physics, layout_save, layout_show, rollout
@@ -66,7 +67,8 @@ def _dispatch(argv: list[str]) -> int:
     rest = argv[1:]
     if isinstance(entry, dict):
         if not rest or rest[0] not in entry:
-            print(_usage(), file=sys.stderr)
+            said = f"unknown subcommand '{rest[0]}'" if rest else "missing subcommand"
+            print(f"agvsim {argv[0]}: {said} (one of: {', '.join(entry)})\n\n{_usage()}", file=sys.stderr)
             return 2
         prog, entry, rest = f"{prog} {rest[0]}", entry[rest[0]], rest[1:]
     if entry is None:
@@ -104,15 +106,20 @@ def _silence_stdout() -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run one command; returns its exit status (0 done, 1 output pipe closed, 2 usage error, 130 Ctrl-C)."""
+    """Run one command; returns its exit status (0 done, 1 output pipe closed, 2 usage error, 130
+    Ctrl-C, 128 + the signal for SIGTERM or SIGHUP, which clean up as Ctrl-C does)."""
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
-        status = _dispatch(argv)
-        sys.stdout.flush()  # a closed pipe shows here, not in the interpreter's last flush
+        with terminate_as_interrupt():
+            status = _dispatch(argv)
+            sys.stdout.flush()  # a closed pipe shows here, not in the interpreter's last flush
         return status
     except BrokenPipeError:  # agvsim ... | head: the reader has what it wanted
         _silence_stdout()
         return 1
+    except Terminated as stop:
+        print(f"agvsim: terminated ({stop})", file=sys.stderr)
+        return 128 + stop.signum
     except KeyboardInterrupt:
         print("agvsim: interrupted", file=sys.stderr)
         return 130
