@@ -24,6 +24,7 @@ from ..grid import GridConfig, GridCore
 from ..layout import Layout
 from ..progress import progress as show_progress
 from . import palette as pal
+from .compose import BLOCK, round_up
 from .grid_raster import GridRasterizer, TrailRecorder
 from .video import VideoWriter
 
@@ -61,8 +62,9 @@ def render_grid_rollout(
         out: ``.mp4`` (plus a ``.gif`` beside it with ``gif``) or ``.gif`` (GIF only).
         fps: steps per second of video.
         cell_px, width, height: frame geometry (see :class:`GridRasterizer`).
-        gif: also write a GIF, drawn at ``gif_scale`` times the cell size (at least 8 px) and
-            keeping every ``gif_stride``-th frame.
+        gif: also write a GIF, drawn at ``gif_scale`` times the frame size (``width`` x
+            ``height`` when given, else the cell size, at least 8 px; see :func:`gif_rasterizer`)
+            and keeping every ``gif_stride``-th frame.
         progress: show progress (see :mod:`agvsim.progress`).
         checkpoint: a training checkpoint whose policy acts greedily instead of ``policy``.
         trail: cells of trail drawn behind each AGV (0: none).
@@ -87,11 +89,8 @@ def render_grid_rollout(
     stop = Stop(steps=steps, tasks=tasks)
     stop.check(core)  # before any file is opened
     raster = GridRasterizer(layout, cell_px=cell_px, width=width, height=height)
-    # The GIF is drawn small rather than downscaled: crisp edges compress far better in a GIF.
     check_gif_scale(gif_scale)
-    gif_raster = raster
-    if gif_path is not None and gif_scale != 1:
-        gif_raster = GridRasterizer(layout, cell_px=max(8, round(raster.cell_px * gif_scale)))
+    gif_raster = raster if gif_path is None else gif_rasterizer(raster, gif_scale, width, height)
     trails = TrailRecorder(trail) if trail > 0 else None
     start = time.perf_counter()
     with contextlib.ExitStack() as stack:
@@ -155,6 +154,22 @@ def video_outputs(out: str | Path, gif: bool) -> tuple[Path, Path | None, bool]:
 def frame_limit(video_seconds: float | None, fps: float) -> int | None:
     """Frames a video of ``video_seconds`` holds (at least one); None without a limit."""
     return None if video_seconds is None else max(math.ceil(video_seconds * fps - 1e-9), 1)
+
+
+def gif_rasterizer(
+    raster: GridRasterizer, gif_scale: float, width: int | None, height: int | None
+) -> GridRasterizer:
+    """The rasterizer of a grid GIF: ``raster``'s frame ``gif_scale`` times as large, as the
+    physics GIF is. A frame size that was asked for (``width``, ``height``) is kept, scaled and
+    rounded up to multiples of 16; without one, the cells are scaled (at least 8 px). The GIF is
+    drawn small rather than downscaled: crisp edges compress far better in a GIF."""
+    check_gif_scale(gif_scale)
+    if gif_scale == 1:
+        return raster
+    if width is None and height is None:
+        return GridRasterizer(raster.layout, cell_px=max(8, round(raster.cell_px * gif_scale)))
+    scaled = [None if v is None else max(BLOCK, round_up(round(v * gif_scale))) for v in (width, height)]
+    return GridRasterizer(raster.layout, width=scaled[0], height=scaled[1])
 
 
 def check_gif_scale(gif_scale: float) -> None:

@@ -31,7 +31,7 @@ from ..episode import EVENTS
 from ..progress import progress as show_progress
 from ..traces import SavedTrace
 from .compose import side_by_side as compose_side_by_side
-from .grid_film import check_duration, check_gif_scale, frame_limit, gif_writer, video_outputs
+from .grid_film import check_duration, check_gif_scale, frame_limit, gif_rasterizer, gif_writer, video_outputs
 from .grid_raster import GridRasterizer, TrailRecorder
 from .video import VideoWriter
 
@@ -131,9 +131,7 @@ def render_grid_trace(
     out, gif_path, only_gif = video_outputs(out, gif)
     raster = GridRasterizer(saved.layout, cell_px=cell_px, width=width, height=height)
     check_gif_scale(gif_scale)
-    gif_raster = raster
-    if gif_path is not None and gif_scale != 1:  # drawn small, not downscaled: crisp GIF edges
-        gif_raster = GridRasterizer(saved.layout, cell_px=max(8, round(raster.cell_px * gif_scale)))
+    gif_raster = raster if gif_path is None else gif_rasterizer(raster, gif_scale, width, height)
     start = time.perf_counter()
     with contextlib.ExitStack() as stack:
         mp4 = None if only_gif else stack.enter_context(VideoWriter(out, fps))

@@ -248,3 +248,17 @@ def test_a_checkpoint_policy_renders_greedily(tmp_path, tiny_checkpoint):
     assert info["frames"] == 11 and read_video(tmp_path / "p.mp4")[0] == 11
     with pytest.raises(ValueError, match="trained on layout"):
         render_grid_rollout("paper", checkpoint=ckpt, out=tmp_path / "q.mp4", progress=False)
+
+
+@pytest.mark.parametrize(("width", "height"), [(640, 480), (320, 320), (800, 160)])
+def test_a_grid_gif_follows_the_frame_size_asked_for(tmp_path, capsys, width, height):
+    """The GIF is the video's frame at half size, whatever --width and --height say (the aspect too)."""
+    from agvsim.cli import main
+
+    out = tmp_path / "v.mp4"
+    args = ["render", "--world", "grid", "--layout", "small", "--n-agvs", "2", "--steps", "2", "--gif", "--quiet"]
+    assert main([*args, "--width", str(width), "--height", str(height), "--out", str(out)]) == 0
+    assert read_video(out)[1] == (height, width)
+    assert read_video(out.with_suffix(".gif"))[1] == (height // 2, width // 2)
+    assert main([*args, "--width", str(width), "--height", str(height), "--out", str(tmp_path / "g.gif")]) == 0
+    assert read_video(tmp_path / "g.gif")[1] == (height // 2, width // 2)  # a GIF alone: the same
