@@ -33,7 +33,7 @@ ActorFactory = Callable[[Layout, GridConfig], Actor]
 CheckpointLoader = Callable[..., "Resolved"]
 """``loader(checkpoint, greedy=True)``: the trained actor of a checkpoint file with its layout and config."""
 
-PLUGINS = ("agvsim.planners",)
+PLUGINS = ("agvsim.execution",)
 """Modules imported (once) when a name is not registered: they register their actors on import."""
 
 CHECKPOINT_PLUGIN = "agvsim.rl.actor"

@@ -1,6 +1,6 @@
 """``agvsim compare``: learned policies against the classical planners, on the same worlds and tasks.
 
-Every actor (``shortest-path``, the planner actors of :mod:`agvsim.planners.actors`, trained
+Every actor (``shortest-path``, the planner actors of :mod:`agvsim.execution`, trained
 checkpoints) runs through the one episode runner on the same seeded episodes (episode ``k`` of
 ``seed`` is the same episode for every actor) in two modes:
 
@@ -42,6 +42,7 @@ from .grid.lifecycle import LEG1
 from .layout import Layout, resolve_layout
 from .metrics import METRICS, Metric
 from .planners import lower_bound
+from .planners.solvers import fits
 
 LARGE = "warehouse-10x10"
 """The larger generated warehouse: 10 x 10 groups of 2 x 3 shelves (31 x 41 cells, 600 shelves)."""
@@ -95,8 +96,6 @@ class CompareConfig:
     planners: tuple[str, ...] = PLANNERS
     checkpoints: tuple[str, ...] = ()
     """Trained checkpoints; each runs on its own layout and fleet size, where the planners run too."""
-    cbs_max_agvs: int = 10
-    """CBS runs for fleets up to this size only."""
     episodes: int = 5
     max_steps: int = 300
     """Step budget of an episode-mode episode (the paper's 50 is too short for 50 AGVs to finish)."""
@@ -253,13 +252,13 @@ def run_compare(
         layout = resolve_layout(name)
         for n in cfg.fleets:
             layout.check_fleet(n, "--n-agvs")
-            specs = [_planner(p) for p in cfg.planners if p != "cbs" or n <= cfg.cbs_max_agvs]
+            specs = [_planner(p) for p in cfg.planners if fits(p, n)]
             plan[(layout.name, n)] = (layout, GridConfig(n_agvs=n, max_steps=cfg.max_steps), specs)
     for path in cfg.checkpoints:
         actor, layout, grid = resolve_actor(checkpoint=path)
         key = (layout.name, grid.n_agvs)
         if key not in plan:
-            specs = [_planner(p) for p in cfg.planners if p != "cbs" or grid.n_agvs <= cfg.cbs_max_agvs]
+            specs = [_planner(p) for p in cfg.planners if fits(p, grid.n_agvs)]
             plan[key] = (layout, replace(grid, max_steps=cfg.max_steps, lifelong=False), specs)
         plan[key][2].append((checkpoint_label(path, actor), lambda layout, config, a=actor: a))
     cases = []
@@ -278,12 +277,7 @@ def run_compare(
     layout = sweep_layout
     for n in cfg.sweep_fleets:
         for name in cfg.sweep_planners:
-            if (
-                name == "prioritised"
-                and n > cfg.sweep_prioritised_max_agvs
-                or name == "cbs"
-                and n > cfg.cbs_max_agvs
-            ):
+            if not fits(name, n) or name == "prioritised" and n > cfg.sweep_prioritised_max_agvs:
                 continue
             begin = time.perf_counter()
             config = GridConfig(n_agvs=n, max_steps=cfg.sweep_steps, lifelong=True)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from .grid.lifecycle import IDLE
+from .grid.routing import EnvDistances
 from .layout import UNREACHABLE, Layout
 
 _CUT_OFF = 10 * int(UNREACHABLE)  # static distance + this: behind every move that is not cut off
@@ -26,9 +27,10 @@ class ShortestPath:
     Built from a :class:`~agvsim.layout.Layout` it reads the layout's static distance fields.
     Built from a world (a :class:`~agvsim.grid.GridCore` or the physics core) it routes around
     the AGVs of each env that stand still: failed, finished, and idle or waiting for an I/O
-    point on their target cell. Their cells are obstacles in fields computed per env when that
-    set changes (only for the targets in use); a target they cut off entirely falls back to the
-    static field. So a fleet does not queue for ever behind a broken-down or parked AGV.
+    point on their target cell. Their cells are obstacles in per-env fields around them
+    (:class:`~agvsim.grid.routing.EnvDistances`, cached by the set of stopped cells, computed only
+    for the targets in use); a target they cut off entirely falls back to the static field. So a
+    fleet does not queue for ever behind a broken-down or parked AGV.
 
     Ties go to the lowest move index, which is ``WAIT`` when standing still is as good as any
     move. With probability ``explore`` an AGV takes a random allowed move instead, which breaks
@@ -39,7 +41,7 @@ class ShortestPath:
         self.world = None if isinstance(source, Layout) else source
         self.layout: Layout = source if self.world is None else source.layout
         self.explore = explore
-        self._fields: dict[int, tuple[bytes, dict[int, np.ndarray]]] = {}
+        self._routes: EnvDistances | None = None  # per env, around the AGVs that stand still
 
     def __call__(
         self, rng: np.random.Generator, mask: np.ndarray, pos: np.ndarray, target: np.ndarray
@@ -62,21 +64,13 @@ class ShortestPath:
         w = self.world
         resting = (w.phase == IDLE) | w.io_wait
         stopped = w.frozen | (resting & (w.target == w.pos))
+        if self._routes is None:
+            self._routes = EnvDistances(self.layout, stopped.shape[0], eager=False)
         for env in np.flatnonzero(stopped.any(axis=1)).tolist():
-            cells = np.sort(w.pos[env][stopped[env]])
-            key = cells.tobytes()
-            cached = self._fields.get(env)
-            if cached is None or cached[0] != key:
-                cached = (key, {})
-                self._fields[env] = cached
-            fields = cached[1]
             movers = np.flatnonzero(~stopped[env])
             if not len(movers):
                 continue
-            want = [t for t in np.unique(target[env, movers]).tolist() if t not in fields]
-            if want:
-                for t, row in zip(want, self.layout.distances_without(cells, want), strict=True):
-                    fields[t] = row
-            rows = np.stack([fields[t] for t in target[env, movers].tolist()])  # [movers, cells]
-            d = np.take_along_axis(rows, nxt[env, movers], axis=1)
+            self._routes.block(env, w.pos[env][stopped[env]])
+            slots = self.layout.target_slot[target[env, movers]]
+            d = self._routes.fields(env).lookup(slots[:, None], nxt[env, movers])  # [movers, 5]
             dist[env, movers] = np.where(d < UNREACHABLE, d, dist[env, movers] + _CUT_OFF)

@@ -2,11 +2,13 @@
 
 Run from the repository root after `make install`:
     .venv/bin/python training/plan_check.py [--instances 20] [--time-limit 5] [--kind both] [--skip-speed]
+        [--solver lns]
 
 Part 1 draws seeded 50-agent instances on the paper warehouse, of two kinds: the project's task
 model (pick cell, nearest output point, parking cell; `task_instance`) and the one-shot MAPF
-benchmark kind (random distinct starts and goals; `random_instance`). Each is solved by
-`lns_plan` (prioritised planning or LaCAM for a first plan, then LNS) within the time limit,
+benchmark kind (random distinct starts and goals; `random_instance`). Each is solved by a solver
+of the registry (`SOLVERS`; default `lns`: prioritised planning or LaCAM for a first plan, then
+LNS) within the time limit,
 checked by the independent validator, and its sum of costs divided by the lower bound (sum of
 single-agent shortest paths). Part 2 times one PIBT step for 200 AGVs on two large generated
 warehouses and prioritised planning for 10 AGVs with one task each on the paper warehouse.
@@ -22,44 +24,50 @@ import numpy as np
 from agvsim.layout import Layout, WarehouseConfig
 from agvsim.planners import (
     PIBT,
+    SOLVERS,
     assert_valid,
     lower_bound,
     plan_graph,
-    prioritised_plan,
     random_instance,
     task_instance,
 )
-from agvsim.planners.lns import lns_plan
 
 
-def quality(layout: Layout, n_instances: int, time_limit: float, kinds: list[str]) -> None:
+def quality(
+    layout: Layout, n_instances: int, time_limit: float, kinds: list[str], solver: str = "lns"
+) -> None:
     draws = {"task": task_instance, "random": random_instance}
+    solve = SOLVERS[solver].solve
     for kind, draw in ((k, draws[k]) for k in kinds):
         ratios, failures, firsts = [], 0, []
         for seed in range(n_instances):
             starts, goals = draw(layout, 50, np.random.default_rng(seed))
             bound = lower_bound(layout, starts, goals)
-            result = lns_plan(layout, starts, goals, time_limit=time_limit, rng=seed)
+            result = solve(layout, starts, goals, time_limit=time_limit, seed=seed)
             if not result.solved:
                 failures += 1
                 print(f"{kind} seed {seed}: FAILED ({result.reason})", flush=True)
                 continue
             check = assert_valid(layout, starts, result.paths, goals=goals)
             ratio = check.sum_of_costs / bound
-            first = result.stats["first_cost"] / bound
             ratios.append(ratio)
-            firsts.append(first)
+            about = f"makespan {check.makespan}"
+            if "first_cost" in result.stats:  # lns: the first plan it improved on
+                first = result.stats["first_cost"] / bound
+                firsts.append(first)
+                about = f"first plan {result.stats['first']} {first:.2f}, {about}, "
+                about += f"{result.stats['iterations']} LNS iterations"
             print(
                 f"{kind} seed {seed:2d}: sum of costs {check.sum_of_costs} / lower bound {bound} = {ratio:.3f} "
-                f"(first plan {result.stats['first']} {first:.2f}, makespan {check.makespan}, "
-                f"{result.stats['iterations']} LNS iterations)",
+                f"({about})",
                 flush=True,
             )
         r = np.array(ratios)
         print(
             f"== {kind}: solved {len(r)}/{n_instances}, ratio mean {r.mean():.3f} median {np.median(r):.3f} "
-            f"max {r.max():.3f}, at most 1.3x: {(r <= 1.3).sum()}/{n_instances}; first plans mean "
-            f"{np.mean(firsts):.2f}\n",
+            f"max {r.max():.3f}, at most 1.3x: {(r <= 1.3).sum()}/{n_instances}"
+            + (f"; first plans mean {np.mean(firsts):.2f}" if firsts else "")
+            + "\n",
             flush=True,
         )
 
@@ -101,9 +109,10 @@ def speed() -> None:
         )
     paper = Layout.preset("paper")
     per_task = []
+    prioritised = SOLVERS["prioritised"].solve
     for seed in range(50):
         starts, goals = task_instance(paper, 10, np.random.default_rng(seed))
-        result = prioritised_plan(paper, starts, goals, time_limit=5.0)
+        result = prioritised(paper, starts, goals, time_limit=5.0, seed=0)
         if result.solved:
             per_task.append(result.seconds / 10)
     ms = np.array(per_task) * 1e3
@@ -119,11 +128,12 @@ def main() -> None:
     parser.add_argument("--time-limit", type=float, default=5.0)
     parser.add_argument("--skip-speed", action="store_true")
     parser.add_argument("--kind", choices=("task", "random", "both"), default="both")
+    parser.add_argument("--solver", choices=tuple(SOLVERS), default="lns")
     args = parser.parse_args()
     if not args.skip_speed:
         speed()
     kinds = ["task", "random"] if args.kind == "both" else [args.kind]
-    quality(Layout.preset("paper"), args.instances, args.time_limit, kinds)
+    quality(Layout.preset("paper"), args.instances, args.time_limit, kinds, args.solver)
 
 
 if __name__ == "__main__":

@@ -19,7 +19,7 @@ from ..render.egl import RenderUnavailable
 from ..tasks import TaskError
 from .args import HelpShown, UsageError, parse
 from .learning import bench_train, evaluate, experiment_paper, train
-from .planning import bench_plan, best, compare
+from .planning import bench_plan, best, compare, plan
 from .signals import Terminated, terminate_as_interrupt
 from .validation import validate
 from .video import bench_render, render
@@ -32,6 +32,7 @@ COMMANDS: dict[str, dict[str, Callable] | Callable] = {
     "experiment": {"paper": experiment_paper},
     "rollout": rollout,
     "render": render,
+    "plan": plan,
     "best": best,
     "compare": compare,
     "validate": validate,

@@ -1,4 +1,4 @@
-"""Commands about the classical planners: ``best``, ``compare`` and ``bench plan``."""
+"""Commands about the classical planners: ``plan``, ``best``, ``compare`` and ``bench plan``."""
 
 from __future__ import annotations
 
@@ -7,7 +7,79 @@ from pathlib import Path
 from ..atomic import check_writable
 from ..metrics import format_metric
 from .args import N_AGVS, UsageError, positive
-from .output import console, print_bench, print_json, table
+from .output import console, print_bench, print_json, print_pairs, table
+
+
+def plan(
+    solver: str,
+    layout: str,
+    scen: Path,
+    agents: int | None = None,
+    wall_seconds: float = 10.0,
+    seed: int = 0,
+    json: bool = False,
+    out: Path | None = None,
+) -> None:
+    """Solve one MovingAI instance with a one-shot solver: solved, sum of costs, lower bound, makespan, time.
+
+    The instance is the first --agents agents of a .scen file (start and goal of each) on the layout
+    it was made for (a MovingAI .map file, a layout file or a preset of the same size). The plan is
+    checked by the independent plan checker. With --out the plan is written, one line per agent in
+    scenario order: its path as x,y pairs (column, row) separated by spaces, one per time step, the
+    waits at its goal left out.
+
+    Args:
+        solver: One-shot solver: prioritised, pbs, pibt, lacam, lns or cbs.
+        layout: Layout of the instance: a MovingAI .map file, a layout file or a preset.
+        scen: MovingAI .scen file with the agents' starts and goals.
+        agents: Agents to plan (the first of the file); all of them when not given.
+        wall_seconds: Time limit of the solver (wall-clock seconds).
+        seed: Seed of the solver's random choices (priority orders, tie-breaking).
+        json: Print JSON instead of a table.
+        out: File to write the plan to (one line per agent); nothing is written when unsolved.
+    """
+    from ..atomic import check_writable, write_text_atomic
+    from ..layout import resolve_layout
+    from ..planners import load_scen, lower_bound, validate_plan
+    from ..planners.solvers import solver as find_solver
+
+    positive(agents=agents, wall_seconds=wall_seconds)
+    if seed < 0:
+        raise UsageError(f"--seed must be >= 0, got {seed}")
+    entry = find_solver(solver)
+    if out is not None:
+        check_writable(out, "--out")
+    lay = resolve_layout(layout)
+    starts, goals = load_scen(scen).cells(lay, agents)
+    bound = lower_bound(lay, starts, goals)
+    result = entry.solve(lay, starts, goals, time_limit=wall_seconds, seed=seed)
+    valid = validate_plan(lay, starts, result.paths, goals=goals).ok if result.solved else None
+    if out is not None and result.solved:
+        width = lay.width
+        lines = (" ".join(f"{c % width},{c // width}" for c in path) for path in result.paths)
+        write_text_atomic(out, "".join(line + "\n" for line in lines))
+    report = {
+        "solver": entry.name,
+        "layout": lay.name,
+        "scen": str(scen),
+        "agents": len(starts),
+        "seed": seed,
+        "solved": result.solved,
+        "valid": valid,
+        "sum_of_costs": result.sum_of_costs if result.solved else None,
+        "lower_bound": bound,
+        "makespan": result.makespan if result.solved else None,
+        "seconds": result.seconds,
+        "reason": result.reason,
+        "out": str(out) if out is not None and result.solved else None,
+    }
+    if json:
+        print_json({**report, "stats": result.stats})
+        return
+    title = f"{entry.name}: {len(starts)} agents of {scen} on {lay.name}"
+    print_pairs(
+        title, {k: "-" if v is None else v for k, v in report.items() if k not in ("solver", "scen")}, False
+    )
 
 
 def best(

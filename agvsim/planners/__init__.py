@@ -1,13 +1,14 @@
-"""Classical multi-agent path finding on warehouse layouts: prioritised A*, PBS, PIBT, LaCAM, CBS, LNS.
+"""Classical one-shot multi-agent path finding on warehouse layouts: prioritised A*, PBS, PIBT, LaCAM, CBS, LNS.
 
-Every planner takes start cells and goal sequences (cells visited in order, the last held for
+Every solver takes start cells and goal sequences (cells visited in order, the last held for
 good) and returns a :class:`PlanResult` of paths (a cell per time step) that
-:func:`moves_from_path` turns into moves and :func:`validate_plan` checks independently.
+:func:`moves_from_path` turns into moves and :func:`validate_plan` (:mod:`.check`) checks
+independently. :data:`SOLVERS` holds them all behind one signature. Running them online, step by
+step in a world, is :mod:`agvsim.execution`'s job (which imports this package, never the other way).
 """
 
-from .actors import PLANNER_ACTORS, CBSActor, PIBTActor, PlanStats, PrioritisedActor, register_planners
-from .adg import ADG, ADG_ACTORS, ADGActor, Makespan, MakespanHook, build_adg, is_acyclic
 from .cbs import cbs
+from .check import Conflict, Validation, assert_valid, validate_plan
 from .graph import PlanGraph, plan_graph
 from .instance import check_instance, random_instance, task_instance
 from .lacam import lacam
@@ -15,40 +16,30 @@ from .lns import improve, lns_plan
 from .paths import PlanError, PlanResult, lower_bound, moves_from_path, path_cost, sum_of_costs, trim
 from .pbs import pbs
 from .pibt import PIBT, pibt_solve, pibt_step
-from .prioritised import ORDERS, WindowedPlanner, plan_window, prioritised_plan
-from .scen import Scenario, ScenarioAgent, ScenarioError, load_scen
+from .prioritised import ORDERS, prioritised_plan
+from .scen import ScenAgent, ScenError, ScenFile, load_scen
+from .solvers import SOLVERS, Solver, fits, solver
 from .spacetime import Reservations, SearchTimeout, plan_path
-from .validate import Conflict, Validation, assert_valid, validate_plan
 
 __all__ = [
-    "ADG",
-    "ADG_ACTORS",
-    "ADGActor",
-    "Makespan",
-    "MakespanHook",
-    "build_adg",
-    "is_acyclic",
     "ORDERS",
     "PIBT",
-    "PLANNER_ACTORS",
-    "CBSActor",
-    "PIBTActor",
-    "PlanStats",
-    "PrioritisedActor",
+    "SOLVERS",
     "Conflict",
     "PlanError",
     "PlanGraph",
     "PlanResult",
     "Reservations",
-    "Scenario",
-    "ScenarioAgent",
-    "ScenarioError",
+    "ScenAgent",
+    "ScenError",
+    "ScenFile",
     "SearchTimeout",
+    "Solver",
     "Validation",
-    "WindowedPlanner",
     "assert_valid",
     "cbs",
     "check_instance",
+    "fits",
     "improve",
     "lacam",
     "load_scen",
@@ -61,10 +52,9 @@ __all__ = [
     "pibt_step",
     "plan_graph",
     "plan_path",
-    "plan_window",
     "prioritised_plan",
     "random_instance",
-    "register_planners",
+    "solver",
     "sum_of_costs",
     "task_instance",
     "trim",

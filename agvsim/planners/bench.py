@@ -5,9 +5,11 @@ Four cases, each timed for about ``wall_seconds``:
 - ``pibt step``: one PIBT step for 200 AGVs on a large generated warehouse (12 x 16 groups,
   37 x 65 cells), lifelong (a new random goal on arrival); the first step, which computes the
   200 distance fields, is not timed, later new goals' fields are.
-- ``prioritised plan``: prioritised planning of 10 AGVs with one task each (pick cell, nearest
-  output point, parking cell) on the paper warehouse, per AGV-task (plan time / 10).
-- ``pibt actor`` and ``prioritised actor``: the actors of :mod:`agvsim.planners.actors` in the
+- ``prioritised plan``: the ``prioritised`` solver of the registry
+  (:data:`~agvsim.planners.solvers.SOLVERS`) on 10 AGVs with one task each (pick cell, nearest
+  output point, parking cell) on the paper warehouse, per AGV-task (plan time / 10);
+  :func:`bench_solver` times any registered solver so.
+- ``pibt actor`` and ``prioritised actor``: the actors of :mod:`agvsim.execution` in the
   grid world, lifelong, 50 AGVs on the paper warehouse: planning time per fleet step, replans
   and fallbacks included.
 """
@@ -21,7 +23,7 @@ import numpy as np
 from ..layout import Layout, WarehouseConfig
 from .instance import random_instance, task_instance
 from .pibt import PIBT
-from .prioritised import prioritised_plan
+from .solvers import solver
 
 LARGE = WarehouseConfig(name="large-12x16", group_rows=12, group_cols=16)
 
@@ -58,16 +60,18 @@ def bench_pibt_step(wall_seconds: float, seed: int = 0, n: int = 200) -> dict:
     return _row("pibt step", layout, n, "step", times)
 
 
-def bench_prioritised(wall_seconds: float, seed: int = 0, n: int = 10) -> dict:
+def bench_solver(name: str, wall_seconds: float, seed: int = 0, n: int = 10) -> dict:
+    """Registered solver ``name`` on task instances of ``n`` AGVs, per AGV-task (solved ones only)."""
+    solve = solver(name).solve
     layout = Layout.preset("paper")
     per_task, k, begin = [], seed, time.perf_counter()
-    while time.perf_counter() - begin < wall_seconds or len(per_task) < 5:
+    while (time.perf_counter() - begin < wall_seconds or len(per_task) < 5) and k - seed < 1000:
         starts, goals = task_instance(layout, n, np.random.default_rng(k))
-        result = prioritised_plan(layout, starts, goals, time_limit=5.0)
+        result = solve(layout, starts, goals, time_limit=5.0, seed=0)
         if result.solved:
             per_task.append(1e3 * result.seconds / n)
         k += 1
-    row = _row("prioritised plan", layout, n, "AGV-task", per_task)
+    row = _row(f"{name} plan", layout, n, "AGV-task", per_task)
     row["solved"] = f"{len(per_task)}/{k - seed}"
     return row
 
@@ -94,7 +98,7 @@ def bench_plan(wall_seconds: float = 2.0, seed: int = 0) -> list[dict]:
     """Every case of the module docstring, about ``wall_seconds`` each."""
     return [
         bench_pibt_step(wall_seconds, seed),
-        bench_prioritised(wall_seconds, seed),
+        bench_solver("prioritised", wall_seconds, seed),
         bench_actor("pibt", wall_seconds, seed),
         bench_actor("prioritised", wall_seconds, seed),
     ]

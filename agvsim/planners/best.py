@@ -17,11 +17,12 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 from ..layout import Layout
+from .solvers import fits
 
 BEST_ACTORS = ("shortest-path", "pibt", "prioritised", "cbs")
-"""The actors :func:`best_known_score` tries (``cbs`` only for fleets of at most :data:`CBS_MAX_AGVS`)."""
-CBS_MAX_AGVS = 10
-"""Largest fleet CBS is tried on (beyond it every replan times out and falls back)."""
+"""The actors :func:`best_known_score` tries, each only on fleets its solver is meant for
+(:func:`~agvsim.planners.solvers.fits`: ``cbs`` up to 10 AGVs, beyond which every replan times
+out and falls back)."""
 
 
 @dataclass(frozen=True)
@@ -67,7 +68,7 @@ def search_best(
     if not time_limit > 0:
         raise ValueError(f"time_limit must be > 0 seconds, got {time_limit}")
     if actors is None:
-        actors = [a for a in BEST_ACTORS if a != "cbs" or grid_config.n_agvs <= CBS_MAX_AGVS]
+        actors = [a for a in BEST_ACTORS if fits(a, grid_config.n_agvs)]
     begin = time.perf_counter()
     share = time_limit / len(actors)
     world = make_world("grid", layout, grid_config, batch)

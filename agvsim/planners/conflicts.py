@@ -1,6 +1,6 @@
 """Conflicts between planned paths, as the search-based planners (CBS, PBS) need them.
 
-These are the planners' own bookkeeping, fast and minimal; :mod:`agvsim.planners.validate` checks
+These are the planners' own bookkeeping, fast and minimal; :mod:`agvsim.planners.check` checks
 finished plans independently. Paths follow the package convention: an agent stays on its last
 cell after its path ends.
 """

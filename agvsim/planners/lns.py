@@ -24,13 +24,13 @@ from collections.abc import Sequence
 import numpy as np
 
 from ..layout import Layout
+from .check import assert_valid
 from .graph import PlanGraph, plan_graph
 from .instance import check_instance
 from .lacam import lacam
 from .paths import PlanResult, trim
 from .prioritised import prioritised_plan
 from .spacetime import Reservations, SearchTimeout, plan_path
-from .validate import assert_valid
 
 _HEURISTICS = ("random", "delayed", "place")
 _EXPANSIONS = 4_000  # per replanned agent: a failing search gives up instead of sweeping all space-time

@@ -6,12 +6,10 @@ fewest detours; ``random``) and then, while time is left, seeded random orders (
 gives up cleanly: when every order of a small fleet has failed, or the time limit passes, the
 result says so and holds no paths; it never hangs or raises for an unsolvable instance.
 
-For lifelong use, :func:`plan_window` replans the whole fleet from its current cells with a
-rolling horizon (conflicts are resolved for the first ``window`` steps only, the rest is each
-agent's shortest continuation), and :class:`WindowedPlanner` keeps such a plan and replans every
-few steps, when tasks change or when the fleet left the plan. If no order is found in time it
-falls back to one PIBT step, which is always conflict-free, so the fleet never stalls on a
-planning failure.
+For lifelong use the same loop replans the whole fleet from its current cells with a rolling
+horizon (``window``: conflicts are resolved for the first steps only, the rest is each agent's
+shortest continuation) on a graph with stopped AGVs blocked (``graph``) and goals held only up
+to arrival (``hold``); the online actors of :mod:`agvsim.execution` call it so.
 """
 
 from __future__ import annotations
@@ -23,10 +21,9 @@ from collections.abc import Sequence
 import numpy as np
 
 from ..layout import Layout
-from .graph import PlanGraph, plan_graph
+from .graph import PlanGraph, as_cells, plan_graph
 from .instance import check_instance
 from .paths import PlanError, PlanResult, trim
-from .pibt import PIBT
 from .spacetime import Reservations, SearchTimeout, plan_path
 
 ORDERS = ("fixed", "distance", "random")
@@ -61,6 +58,11 @@ def prioritised_plan(
     rng: np.random.Generator | None = None,
     restarts: bool = True,
     window: int | None = None,
+    *,
+    graph: PlanGraph | None = None,
+    hold: Sequence[bool] | None = None,
+    failed_first: bool = False,
+    check: bool = True,
 ) -> PlanResult:
     """Plan every agent with space-time A* in priority order, restarting with random orders on failure.
 
@@ -71,8 +73,19 @@ def prioritised_plan(
         order: ``fixed``, ``distance``, ``random`` or an explicit permutation (highest first).
         time_limit: seconds for the whole call, restarts included.
         rng: source of the random orders (default: ``np.random.default_rng(0)``).
-        restarts: after the first order fails, keep trying random orders until time runs out.
+        restarts: after the first order fails, keep trying other orders until time runs out.
         window: resolve conflicts for the first ``window`` steps only (rolling horizon).
+        graph: the graph to search (default: the layout's own, :func:`plan_graph`); online
+            actors pass one with the cells of failed and finished AGVs blocked.
+        hold: per agent, whether it holds its last goal for good once there (default: all do,
+            as one-shot planning must). An agent that does not is reserved there only up to its
+            arrival: lifelong actors give it its next leg there and replan before it moves on.
+            Agents that do not hold may share a last goal (AGVs queueing for an output point).
+        failed_first: restart with the agent that failed moved to the front before falling back
+            to random orders (what the online actors do; one-shot planning restarts at random).
+        check: refuse a bad instance (:func:`~agvsim.planners.instance.check_instance`). The
+            online actors plan from the cells the world reports and skip it: the world referees
+            its own fleet (a physics AGV between two cells may be reported in another's).
 
     Returns:
         A solved :class:`PlanResult`, or an unsolved one whose ``reason`` says why.
@@ -81,8 +94,12 @@ def prioritised_plan(
     begin = time.perf_counter()
     deadline = begin + time_limit
     rng = rng if rng is not None else np.random.default_rng(0)
-    starts, goals = check_instance(layout, starts, goal_seqs, distinct_goals=window is None)
-    graph = plan_graph(layout)
+    if check:
+        distinct = window is None and hold is None
+        starts, goals = check_instance(layout, starts, goal_seqs, distinct_goals=distinct)
+    else:
+        starts, goals = as_cells(starts), [as_cells(g) for g in goal_seqs]
+    graph = plan_graph(layout) if graph is None else graph
     n = len(starts)
     current = priority_order(graph, starts, goals, order, rng)
     tried: set[tuple[int, ...]] = set()
@@ -90,7 +107,7 @@ def prioritised_plan(
     while True:
         tried.add(tuple(current))
         try:
-            paths, failed = _plan_in_order(graph, starts, goals, current, window, deadline)
+            paths, failed = _plan_in_order(graph, starts, goals, current, window, deadline, hold)
         except SearchTimeout:
             reason = f"time limit of {time_limit:g} s reached after {len(tried)} priority orders"
             break
@@ -110,86 +127,9 @@ def prioritised_plan(
         if time.perf_counter() >= deadline:
             reason = f"time limit of {time_limit:g} s reached after {len(tried)} priority orders"
             break
-        current = _untried(rng, n, tried)
+        first = [failed, *(i for i in current if i != failed)] if failed_first else None
+        current = first if first is not None and tuple(first) not in tried else _untried(rng, n, tried)
     return PlanResult(False, reason=reason, seconds=time.perf_counter() - begin, stats={"orders": len(tried)})
-
-
-def plan_window(
-    layout: Layout,
-    cells,
-    goal_seqs: Sequence[Sequence[int]],
-    window: int,
-    order="distance",
-    time_limit: float = 0.5,
-    rng: np.random.Generator | None = None,
-) -> PlanResult:
-    """Replan the whole fleet from ``cells``: conflict-free for ``window`` steps, shortest afterwards.
-
-    An agent without goals keeps its cell (and may step aside and come back). Only the first
-    ``window`` steps of the returned paths are checked against each other; the caller executes
-    some of them and replans (see :class:`WindowedPlanner`).
-    """
-    if window < 1:
-        raise PlanError(f"window must be at least 1 step, got {window}")
-    return prioritised_plan(layout, cells, goal_seqs, order, time_limit, rng, restarts=True, window=window)
-
-
-class WindowedPlanner:
-    """Rolling-horizon prioritised planning for lifelong runs: one next cell per agent per call.
-
-    Args:
-        layout: the warehouse.
-        window: steps over which conflicts are resolved.
-        replan_every: steps executed from one plan before replanning (at most ``window``).
-        order: first priority order of each replan.
-        time_limit: seconds per replan; on failure the step is a PIBT step.
-        seed: seeds the random orders and the PIBT fallback.
-    """
-
-    def __init__(
-        self,
-        layout: Layout,
-        window: int = 16,
-        replan_every: int = 4,
-        order="distance",
-        time_limit: float = 0.5,
-        seed: int = 0,
-    ):
-        if not 1 <= replan_every <= window:
-            raise PlanError(f"replan_every must be between 1 and window={window}, got {replan_every}")
-        self.layout, self.window, self.replan_every = layout, window, replan_every
-        self.order, self.time_limit = order, time_limit
-        self.rng = np.random.default_rng(seed)
-        self._fallback: PIBT | None = None
-        self._plan: tuple[tuple[int, ...], ...] = ()
-        self._t = 0  # steps executed from the current plan
-        self.stats = {"replans": 0, "failures": 0, "plan_seconds": 0.0}
-
-    def next_cells(self, cells, goal_seqs: Sequence[Sequence[int]], changed: bool = False) -> list[int]:
-        """The cell each agent should be in next step; replans when due, when ``changed`` or off plan."""
-        cells = [int(c) for c in cells]
-        off_plan = len(self._plan) != len(cells) or any(
-            _at(p, self._t) != c for p, c in zip(self._plan, cells, strict=True)
-        )
-        if changed or off_plan or self._t >= self.replan_every:
-            result = plan_window(
-                self.layout, cells, goal_seqs, self.window, self.order, self.time_limit, self.rng
-            )
-            self.stats["replans"] += 1
-            self.stats["plan_seconds"] += result.seconds
-            if not result.solved:
-                self.stats["failures"] += 1
-                self._plan = ()
-                return self._pibt_step(cells, goal_seqs)
-            self._plan, self._t = result.paths, 0
-        self._t += 1
-        return [_at(p, self._t) for p in self._plan]
-
-    def _pibt_step(self, cells: list[int], goal_seqs: Sequence[Sequence[int]]) -> list[int]:
-        if self._fallback is None or self._fallback.n_agents != len(cells):
-            self._fallback = PIBT(self.layout, len(cells), self.rng)
-        goals = [int(seq[0]) if len(seq) else c for seq, c in zip(goal_seqs, cells, strict=True)]
-        return self._fallback.step(cells, goals)
 
 
 def _plan_in_order(
@@ -228,7 +168,3 @@ def _untried(rng: np.random.Generator, n: int, tried: set[tuple[int, ...]]) -> l
 
 def _order_name(order) -> str:
     return order if isinstance(order, str) else "given"
-
-
-def _at(path: Sequence[int], t: int) -> int:
-    return path[t] if t < len(path) else path[-1]

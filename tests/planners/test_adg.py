@@ -13,11 +13,11 @@ import pytest
 
 from agvsim.actors import actor_names, make_actor
 from agvsim.episode import FleetView, Hook, actor_rngs, make_world, run_episodes
+from agvsim.execution.adg import ADG, ADGExecution, Makespan, MakespanHook, build_adg, is_acyclic, makespan
 from agvsim.grid import GridConfig
 from agvsim.layout import Layout
 from agvsim.moves import Move
 from agvsim.planners import PlanError, cbs, prioritised_plan, random_instance, validate_plan
-from agvsim.planners.adg import ADG, ADGExecution, Makespan, MakespanHook, build_adg, is_acyclic, makespan
 
 
 def test_two_agv_plan_has_the_expected_dependencies():

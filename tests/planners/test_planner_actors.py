@@ -17,10 +17,10 @@ import pytest
 from agvsim.actors import actor_names, make_actor
 from agvsim.cli import main
 from agvsim.episode import Hook, make_world, run_episodes
+from agvsim.execution import PLANNER_ACTORS, BlockedGraph, queue_goals
 from agvsim.grid import GridConfig
 from agvsim.layout import UNREACHABLE, Layout
 from agvsim.planners import plan_graph, validate_plan
-from agvsim.planners.actors import PLANNER_ACTORS, BlockedGraph, queue_goals
 from agvsim.planners.best import best_known_score
 
 PLANNERS = tuple(PLANNER_ACTORS)
@@ -93,6 +93,18 @@ def test_replanning_on_events_keeps_tasks_flowing(name):
     _, world, out = play(name, lay, config, episodes=1, seed=2, hooks=[Events()])
     assert world.queue.created[0] == 9
     assert out.metrics[0]["tasks_done"] == world.queue.created[0] - world.task_accounting(0)["blocked"]
+
+
+def test_prioritised_actor_replans_a_lifelong_fleet_without_conflicts():
+    """The one lifelong replanner: windowed plans, replanned when due and on every new leg."""
+    lay = Layout.preset("paper")
+    config = GridConfig(n_agvs=20, max_steps=60, lifelong=True)
+    actor, _, out = play("prioritised", lay, config, episodes=1, seed=11, trace=True)
+    m, tr = out.metrics[0], out.traces[0]
+    assert m["conflicts"] == 0 and m["obstacle_hits"] == 0 and m["tasks_done"] >= 5, m
+    check = validate_plan(lay, tr.cells[0].tolist(), tr.cells.T.tolist())
+    assert check.ok, check.summary()
+    assert actor.stats.off_plan == 0 and actor.stats.replans >= 60 // actor.replan_every
 
 
 def test_blocked_graph_routes_around_frozen_cells():

@@ -19,8 +19,7 @@ from agvsim.planners import (
     PIBT,
     PlanError,
     Reservations,
-    ScenarioError,
-    WindowedPlanner,
+    ScenError,
     assert_valid,
     cbs,
     load_scen,
@@ -30,7 +29,6 @@ from agvsim.planners import (
     pibt_step,
     plan_graph,
     plan_path,
-    plan_window,
     prioritised_plan,
     random_instance,
     task_instance,
@@ -298,35 +296,34 @@ def test_prioritised_plans_are_valid_and_near_the_lower_bound(paper, order):
     assert bound <= check.sum_of_costs <= 1.5 * bound
 
 
-def test_plan_window_is_conflict_free_within_the_window(paper):
+def test_windowed_prioritised_plan_is_conflict_free_within_the_window(paper):
     starts, goals = random_instance(paper, 40, np.random.default_rng(5))
     window = 8
-    result = plan_window(paper, starts, goals, window=window)
+    result = prioritised_plan(paper, starts, goals, time_limit=0.5, window=window)
     assert result.solved, result.reason
     head = [list(p[: window + 1]) for p in result.paths]
     assert_valid(paper, starts, head)
 
 
-def test_windowed_planner_runs_a_lifelong_fleet_without_conflicts(paper):
-    rng = np.random.default_rng(11)
-    n = 20
-    cells, goals = random_instance(paper, n, rng)
-    planner = WindowedPlanner(paper, window=10, replan_every=5, seed=1)
-    trace = [[c] for c in cells]
-    reached = 0
-    for _ in range(60):
-        changed = False
-        for i in range(n):
-            if cells[i] == goals[i][0]:  # a new task arrives on arrival
-                reached += 1
-                taken = {g[0] for g in goals}
-                goals[i] = [int(rng.choice([c for c in paper.free_cells if c not in taken]))]
-                changed = True
-        cells = planner.next_cells(cells, goals, changed=changed)
-        for i, c in enumerate(cells):
-            trace[i].append(c)
-    assert_valid(paper, [t[0] for t in trace], trace)
-    assert reached >= n and planner.stats["replans"] >= 12
+def test_prioritised_plan_on_a_given_graph_with_goals_held_up_to_arrival(paper):
+    """What the lifelong actors ask for: a graph with a stopped AGV blocked, and agents sharing a
+    last goal (an output point) that they reserve only up to their arrival."""
+    from agvsim.execution import BlockedGraph
+
+    out = int(paper.io_cells[paper.io_is_output][0])
+    starts, _ = random_instance(paper, 4, np.random.default_rng(2))
+    blocked = starts[3]
+    graph = BlockedGraph(plan_graph(paper), [blocked])
+    goals = [[out], [out], [out], [blocked]]
+    with pytest.raises(PlanError, match="both end at"):
+        prioritised_plan(paper, starts, goals)  # one-shot planning: goals must be distinct
+    hold = [False, False, False, True]
+    result = prioritised_plan(paper, starts, goals, time_limit=1.0, graph=graph, hold=hold, failed_first=True)
+    assert result.solved, result.reason
+    assert result.paths[3] == (blocked,)  # the stopped AGV stays where it is
+    assert all(p[-1] == out for p in result.paths[:3]) and all(blocked not in p for p in result.paths[:3])
+    arrivals = sorted(len(p) for p in result.paths[:3])
+    assert len(set(arrivals)) == 3  # one after another: each leaves the point to the next
 
 
 # ---------------------------------------------------------------------- PIBT and LaCAM
@@ -455,7 +452,7 @@ def test_scen_reader_maps_x_to_column_and_y_to_row(tmp_path):
 def test_scen_reader_rejects_malformed_files(tmp_path, text, message):
     path = tmp_path / "bad.scen"
     path.write_text(text)
-    with pytest.raises(ScenarioError, match=message) as err:
+    with pytest.raises(ScenError, match=message) as err:
         load_scen(path)
     assert str(err.value).startswith(str(path)) and "\n" not in str(err.value)
     assert isinstance(err.value, LayoutError)
@@ -466,9 +463,27 @@ def test_scen_cells_reject_obstacles_and_other_maps(tmp_path):
     path = tmp_path / "s.scen"
     path.write_text("version 1\n0\tm.map\t5\t3\t1\t1\t4\t0\t6\n")
     with pytest.raises(
-        ScenarioError, match=r"s.scen line 2: start \(x 1, y 1\) = \(row 1, col 1\) is not passable"
+        ScenError, match=r"s.scen line 2: start \(x 1, y 1\) = \(row 1, col 1\) is not passable"
     ):
         load_scen(path).cells(layout)
     path.write_text("version 1\n0\tm.map\t6\t3\t0\t0\t4\t0\t6\n")
-    with pytest.raises(ScenarioError, match=r"line 2: map is 6x3 \(width x height\) but layout"):
+    with pytest.raises(ScenError, match=r"line 2: map is 6x3 \(width x height\) but layout"):
         load_scen(path).cells(layout)
+
+
+def test_pibt_takes_its_next_best_cell_when_its_push_fails():
+    """A hand-built case for the step after a failed push: agent 0 at the corner wants its goal two
+    ways round, through the cell of agent 1 first (south comes before east in the move table).
+    Agent 1 cannot give way: its other neighbour is held by agent 2 (higher priority, at its goal)
+    and stepping into agent 0's cell would be a swap. So the push fails and agent 0 must take its
+    second-best cell, east, which is as near its goal; staying would cost it a step."""
+    lay = Layout.from_rows(["O..", "...", "SSS"])
+    graph = plan_graph(lay)
+    corner, east, goal = lay.cell(0, 0), lay.cell(0, 1), lay.cell(1, 2)
+    south, middle = lay.cell(1, 0), lay.cell(1, 1)
+    assert graph.succ[corner].index(south) < graph.succ[corner].index(east)
+    assert graph.dist(goal)[south] == graph.dist(goal)[east] == graph.dist(goal)[corner] - 1
+    cells, goals = [corner, south, middle], [goal, south, middle]
+    for swap in (False, True):
+        nxt = pibt_step(graph, cells, goals, priorities=[1.0, 0.0, 2.0], swap=swap)
+        assert nxt == [east, south, middle], (swap, nxt)

@@ -46,8 +46,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..episode import FleetView, Hook, clock
-from .actors import PlannerActor, cbs_paths, holds, plan_key, windowed_plan
-from .paths import PlanError
+from ..planners.paths import PlanError
+from .base import PlannerActor
+from .replan import cbs_paths, holds, plan_key, windowed_plan
 
 __all__ = [
     "ADG",
@@ -61,7 +62,6 @@ __all__ = [
     "build_adg",
     "is_acyclic",
     "makespan",
-    "register_adg",
 ]
 
 
@@ -397,7 +397,7 @@ class ADGActor(PlannerActor):
         time, or its ADG has a cycle).
 
         Prioritised plans reserve the goal of an AGV that gets a next leg there only up to its
-        arrival (:func:`~agvsim.planners.actors.holds`), as the lifelong actors do: holding every
+        arrival (:func:`~agvsim.execution.replan.holds`), as the lifelong actors do: holding every
         goal for good often leaves no priority order (an AGV parked on a pick cell in a one-lane
         aisle); AGVs planned through such a goal wait for the replan its arrival brings."""
         state: _ADGState = self._envs[e]
@@ -452,9 +452,3 @@ class ADGCBSActor(ADGActor):
 
 ADG_ACTORS = {"adg-prioritised": ADGPrioritisedActor, "adg-cbs": ADGCBSActor}
 """The ADG actors by ``--policy`` name."""
-
-
-def register_adg(register) -> None:
-    """Register the ADG actors with ``register(name, factory)`` (:func:`agvsim.actors.register_actor`)."""
-    for name, cls in ADG_ACTORS.items():
-        register(name, cls)
