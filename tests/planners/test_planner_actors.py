@@ -157,9 +157,12 @@ def test_compare_on_tiny_settings_writes_its_files(capsys, tmp_path):
     argv += ["--sweep-steps", "30", "--out", str(out), "--quiet", "--json"]
     assert main(argv) == 0
     data = json.loads(capsys.readouterr().out)
-    for name in ("results.csv", "sweep.csv", "results.md", "fleet_size.png", "cases.png"):
-        assert (out / name).stat().st_size > 0, name
-    assert (out / "cases.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    names = ("results.csv", "sweep.csv", "results.md", "fleet_size.png", "cases.png")
+    assert sorted(data["files"]) == sorted(str(out / name) for name in names)
+    for name in ("fleet_size.png", "cases.png"):  # real images: PNG signature, a non-empty IHDR size
+        head = (out / name).read_bytes()[:24]
+        assert head[:8] == b"\x89PNG\r\n\x1a\n" and head[12:16] == b"IHDR", name
+        assert int.from_bytes(head[16:20], "big") > 100 and int.from_bytes(head[20:24], "big") > 100, name
     rows = list(csv.DictReader((out / "results.csv").open()))
     assert [r["actor"] for r in rows] == ["shortest-path", "pibt", "cbs"]
     assert {"throughput", "soc_ratio", "plan_ms", "makespan", "success"} <= set(rows[0])
@@ -168,8 +171,26 @@ def test_compare_on_tiny_settings_writes_its_files(capsys, tmp_path):
     assert [(r["n_agvs"], r["actor"]) for r in sweep] == [
         (n, a) for n in "24" for a in ("shortest-path", "pibt")
     ]
-    assert "throughput (tasks/1000 steps)" in (out / "results.md").read_text()
+    md = (out / "results.md").read_text()
+    assert md.startswith("# Learned routing against classical planners\n")
+    assert (
+        "## small: episode mode" in md
+        and "## small: lifelong" in md
+        and "throughput (tasks/1000 steps)" in md
+    )
+    assert "![fleet size](fleet_size.png)" in md and "![cases](cases.png)" in md
+    table_rows = [line.split(" | ") for line in md.splitlines() if line.startswith("| 3 | ")]
+    assert [r[1] for r in table_rows] == ["shortest-path", "pibt", "cbs"] * 2  # episode, then lifelong
+    for r, case in zip(table_rows[:3], rows, strict=True):  # the episode table shows the CSV's numbers
+        assert float(r[3]) == float(case["tasks_done"]) and float(r[2]) == float(case["success"])
+    sweep_rows = [
+        line.split(" | ")[:2]
+        for line in md.split("## Throughput")[1].splitlines()
+        if line.startswith(("| 2 | ", "| 4 | "))
+    ]
+    assert sweep_rows == [["| " + n, a] for n, a in [(r["n_agvs"], r["actor"]) for r in sweep]]
     assert len(data["cases"]) == 3 and data["cases"][1]["throughput"] > 0
+    assert [c["actor"] for c in data["cases"]] == [r["actor"] for r in rows]
 
 
 def test_compare_runs_a_checkpoint_beside_the_planners(capsys, tmp_path):
