@@ -40,8 +40,9 @@ the scenario, and reports per episode (:meth:`ScenarioHook.report`):
 - per disruption step ``s`` (all events at one step are one disruption), ``recovery_steps``: with
   ``W = min(window, s)`` and ``before`` the deliveries in steps ``(s - W, s]``, the smallest
   ``r >= W`` such that steps ``(s + r - W, s + r]`` deliver at least ``before``: the end of the
-  first full window after the disruption that delivers at the pre-disruption rate (0 when
-  nothing was delivered before it, None when the rate never returns within the episode).
+  first full window after the disruption that delivers at the pre-disruption rate (when nothing
+  was delivered before it: the steps to the first delivery after it), None when the rate never
+  returns within the episode (closing every output point for good never recovers);
 
 Bad content is one :class:`ScenarioError` line naming the file, the line and the field, e.g.
 ``training/scenarios/x.toml: line 7: field 'fail_agv[0].agv' = 9: expected an AGV index in 0..2``.
@@ -111,9 +112,19 @@ class Scenario:
 
     def events(self) -> list[tuple[int, str, int, FailAGV | InsertTask | SetIO]]:
         """``(step, kind, index in its table, event)`` in the order they apply: by step, then
-        failures, insertions and I/O changes, each in file order."""
+        failures, insertions and I/O changes, each in file order; a failure of an AGV that has
+        already failed is left out (it changes nothing, so it is no disruption)."""
         out = [(e.step, kind, i, e) for kind in EVENT_KINDS for i, e in enumerate(getattr(self, kind))]
-        return sorted(out, key=lambda item: (item[0], EVENT_KINDS.index(item[1]), item[2]))
+        out.sort(key=lambda item: (item[0], EVENT_KINDS.index(item[1]), item[2]))
+        failed: set[int] = set()  # an AGV fails for the episode: failing it again is no event
+        kept = []
+        for item in out:
+            if item[1] == "fail_agv":
+                if item[3].agv in failed:
+                    continue
+                failed.add(item[3].agv)
+            kept.append(item)
+        return kept
 
 
 class ScenarioFile:
@@ -329,11 +340,9 @@ def recovery_steps(done: np.ndarray, step: int, window: int) -> int | None:
         window: The scenario's rolling window, steps.
     """
     w = min(window, step)
-    if w == 0:
-        return 0
-    before = done[step] - done[step - w]
-    if before == 0:
-        return 0
+    before = done[step] - done[step - w] if w else 0
+    if before == 0:  # no rate before to return to: recovered at the first delivery after it
+        w, before = 1, 1
     for r in range(w, len(done) - step):
         if done[step + r] - done[step + r - w] >= before:
             return r

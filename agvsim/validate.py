@@ -306,6 +306,10 @@ def verdict(summary: dict[str, float], grid: dict[str, float], thresholds: Thres
         fails.append(f"{summary['deadlocks']:.2f} deadlocks")
     if summary["tasks_lost"] > 0:
         fails.append(f"{summary['tasks_lost']:.0f} tasks lost")
+    if summary.get("completion") == 0:  # nothing done proves nothing, however the grid did
+        fails.append("no task completed")
+    if summary.get("not_recovered", 0) > grid.get("not_recovered", 0):
+        fails.append(f"{summary['not_recovered']:.0f} disruptions never recovered from")
     lost = grid["completion"] - summary["completion"]
     if lost > thresholds.completion_points + 1e-9:  # 92 - 90 is 2.0000000000000057 in floats
         fails.append(f"completion {lost:.1f} points below the grid")

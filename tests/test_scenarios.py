@@ -47,7 +47,53 @@ def test_each_shipped_scenario_runs_every_event_and_loses_no_task(path, world):
 def test_a_failed_agvs_task_is_reassigned_and_the_fleet_recovers():
     report = replay(SHIPPED[[p.stem for p in SHIPPED].index("agv-failure")], "grid").report()[0]
     assert report["tasks_returned"] == 1 and report["tasks_reassigned"] == 1
-    assert report["recovery"][0]["recovery_steps"] is not None
+    (recovery,) = report["recovery"]  # one disruption: AGV 1 fails at step 6
+    done = np.array(replay_done(report))
+    assert recovery["step"] == 6 and recovery["events"] == ["fail_agv"]
+    assert recovery["recovery_steps"] == recovery_steps(done, 6, load(AGV_FAILURE).scenario.window)
+    assert 1 <= recovery["recovery_steps"] < CONFIG.max_steps - 6  # back within the episode
+
+
+AGV_FAILURE = SHIPPED[[p.stem for p in SHIPPED].index("agv-failure")]
+
+
+def replay_done(report) -> list[int]:
+    """Deliveries so far after reset and after every step of the reported episode, played again."""
+    hook = replay(AGV_FAILURE, "grid")
+    return hook._done[0]
+
+
+def test_closing_every_output_for_good_never_recovers_and_fails_the_rung():
+    text = "window = 5\n" + "".join(f"[[set_io]]\nstep = 6\nio = {i}\nopen = false\n" for i in range(4))
+    hook = ScenarioHook(loads(text, "closed.toml"))
+    core = make_world("grid", LAYOUT, CONFIG)
+    run_episodes(core, make_actor("shortest-path", LAYOUT, CONFIG), hooks=[hook])
+    (recovery,) = hook.report()[0]["recovery"]
+    assert recovery["recovery_steps"] is None
+
+
+def test_failing_an_agv_twice_is_one_disruption():
+    text = "[[fail_agv]]\nstep = 2\nagv = 1\n[[fail_agv]]\nstep = 5\nagv = 1\n"
+    assert [(s, kind) for s, kind, *_ in loads(text, "twice.toml").scenario.events()] == [(2, "fail_agv")]
+    hook = ScenarioHook(loads(text, "twice.toml"))
+    run_episodes(
+        make_world("grid", LAYOUT, CONFIG), make_actor("shortest-path", LAYOUT, CONFIG), hooks=[hook]
+    )
+    assert [r["step"] for r in hook.report()[0]["recovery"]] == [2]
+
+
+def test_a_rung_that_completes_nothing_or_never_recovers_does_not_transfer():
+    from agvsim.validate import Thresholds, verdict
+
+    ok = {"contacts_agv": 0.0, "contacts_static": 0.0, "deadlocks": 0.0, "tasks_lost": 0.0}
+    dead = {**ok, "completion": 0.0, "not_recovered": 1.0}
+    assert verdict(dead, {"completion": 0.0, "not_recovered": 1.0}, Thresholds()) == (
+        False,
+        "fails: no task completed",
+    )
+    worse = {**ok, "completion": 80.0, "not_recovered": 1.0}
+    transfers, why = verdict(worse, {"completion": 80.0, "not_recovered": 0.0}, Thresholds())
+    assert not transfers and "1 disruptions never recovered from" in why
 
 
 def test_a_scenario_replayed_twice_gives_identical_bytes_in_both_worlds():
@@ -71,7 +117,10 @@ def test_recovery_is_the_end_of_the_first_window_after_the_disruption_delivering
     done = np.array([0, 1, 2, 3, 4, 4, 4, 4, 5, 6, 7, 8, 9])  # one a step, a 3-step stall after step 4
     assert recovery_steps(done, 4, window=2) == 5  # steps 8-9 deliver 2 again, as steps 3-4 did
     assert recovery_steps(done, 4, window=10) == 7  # window 4 (all there was): steps 8-11 deliver 4
-    assert recovery_steps(done, 0, window=3) == 0  # nothing before: nothing to recover
+    assert recovery_steps(done, 0, window=3) == 1  # nothing before: the first delivery after it
+    closed = np.array([0, 1, 2, 2, 2, 2])  # every output closed for good at step 2
+    assert recovery_steps(closed, 2, window=2) is None
+    assert recovery_steps(np.zeros(6, dtype=int), 0, window=3) is None  # nothing ever delivered
     assert recovery_steps(np.array([0, 1, 2, 2, 2]), 2, window=2) is None  # never within the episode
 
 
