@@ -6,6 +6,7 @@ from pathlib import Path
 from typing import Literal
 
 from ..metrics import label
+from ..worlds import WorldName
 from .args import (
     LAYOUT,
     MAX_STEPS,
@@ -55,7 +56,7 @@ def evaluate(
     n_agvs: int = N_AGVS,
     max_steps: int = MAX_STEPS,
     lifelong: Switch = False,
-    world: Literal["grid", "async-grid", "physics"] = "grid",
+    world: WorldName = "grid",
     save_trace: Path | None = None,
     json: bool = False,
 ) -> None:
@@ -73,7 +74,7 @@ def evaluate(
         n_agvs: AGVs (with --policy; a checkpoint brings its own).
         max_steps: Steps per episode (with --policy; a checkpoint brings its own).
         lifelong: AGVs keep taking new tasks (with --policy; a checkpoint brings its own mode).
-        world: grid, async-grid (random move durations: AGVs out of step), or physics (MuJoCo; slower).
+        world: A registered world (agvsim.worlds): grid, async-grid (random move durations: AGVs out of step) or physics (MuJoCo; slower).
         save_trace: Also save episode 0 (greedy with --checkpoint) to this .npz file, for render --trace.
         json: Print the means per mode and every episode's metrics as JSON instead of a table.
     """

@@ -227,6 +227,8 @@ def resolve_layout(layout: Layout | str | os.PathLike) -> Layout:
     if not isinstance(layout, str | os.PathLike):
         raise TypeError(f"expected a Layout, preset name or path, got {type(layout).__name__}")
     if isinstance(layout, str) and not Path(layout).is_file():
+        if Path(layout).suffix in LOAD_SUFFIXES and not Path(layout).exists():
+            raise LayoutError(f"{layout}: layout file not found")
         raise LayoutError(
             f"{layout!r} is neither a preset ({', '.join(PRESETS)}) nor a layout file "
             f"({', '.join(LOAD_SUFFIXES)})"

@@ -15,6 +15,7 @@ from typing import Literal
 from ..grid import GridConfig
 from ..grid.asynchronous import AsyncGridConfig
 from ..typed import FOLDER_NAME, ConfigError, check, is_folder_name, non_empty, read, setting
+from ..worlds import WorldName
 
 
 @dataclass(frozen=True)
@@ -103,11 +104,12 @@ class TrainConfig:
     """Folder of run folders."""
     torch_threads: int = setting(1, ge=1)
     """Threads for torch; 1 keeps runs deterministic and lets runs go side by side."""
-    world: Literal["grid", "async-grid", "physics"] = "grid"
-    """Where the episodes run: ``grid`` (every AGV moves at once), ``async-grid`` (the grid with
-    random move durations and sensing noise, ``timing``: AGVs out of step, as in asynchronous
-    physics) or ``physics`` (asynchronous MuJoCo physics, ``execution``, one episode per env in
-    ``workers`` processes; slow: for fine-tuning a grid-trained checkpoint, see ``init``)."""
+    world: WorldName = "grid"
+    """Where the episodes run, a registered world (:mod:`agvsim.worlds`): ``grid`` (every AGV
+    moves at once), ``async-grid`` (the grid with random move durations and sensing noise,
+    ``timing``: AGVs out of step, as in asynchronous physics) or ``physics`` (asynchronous MuJoCo
+    physics, ``execution``, one episode per env in ``workers`` processes; slow: for fine-tuning a
+    grid-trained checkpoint, see ``init``)."""
     init: str | None = setting(None, test=non_empty, says="a checkpoint file")
     """Start from this checkpoint's network weights (a fresh optimiser and run): fine-tuning a
     grid-trained policy in ``async-grid`` or ``physics``. Its method, fleet size, network and

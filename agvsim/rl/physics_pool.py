@@ -12,6 +12,9 @@ its own generator (seeded from the job), so the result does not depend on the nu
 from __future__ import annotations
 
 import multiprocessing
+import os
+import signal
+import sys
 from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
@@ -19,6 +22,7 @@ import torch
 
 from ..layout import Layout
 from ..seeding import next_seed
+from ..tasks import TaskGenerator
 from .decisions import collect_decisions, join
 from .policy import build_policy, observation_spec
 from .ppo import Rollout
@@ -32,13 +36,22 @@ class PhysicsPool:
     def __init__(self, layout: Layout, cfg):
         self.layout, self.cfg = layout, cfg
         self.n_envs, self.n_agvs = cfg.n_envs, cfg.grid.n_agvs
+        layout.check_fleet(cfg.grid.n_agvs, "grid.n_agvs")  # what the grid checks, here before any process
+        TaskGenerator(layout, cfg.grid.tasks, cfg.grid.n_agvs)  # bad task settings or files fail here
         self.spec = observation_spec(cfg.grid)
         self.rng = np.random.default_rng()
         """Draws each rollout's batch seed (restored by a resumed run, as the grid's is)."""
         self._pool = None
+        self._sigterm = None
         if cfg.workers > 1 and cfg.n_envs > 1:
             context = multiprocessing.get_context("spawn")
-            self._pool = ProcessPoolExecutor(max_workers=min(cfg.workers, cfg.n_envs), mp_context=context)
+            self._pool = ProcessPoolExecutor(
+                max_workers=min(cfg.workers, cfg.n_envs),
+                mp_context=context,
+                initializer=die_with_parent,
+                initargs=(os.getpid(),),
+            )
+            self._sigterm = _exit_on_sigterm()
 
     def collect(
         self, net, window_len: int, rng: np.random.Generator, task_seed: int | None = None
@@ -64,10 +77,44 @@ class PhysicsPool:
             return join([physics_episode(job) for job in jobs])
         return join(list(self._pool.map(physics_episode, jobs)))
 
-    def close(self) -> None:
+    def close(self, wait: bool = True) -> None:
+        """Shut the workers down: after their jobs (``wait``), or at once, dropping queued jobs."""
         if self._pool is not None:
-            self._pool.shutdown()
+            if not wait:  # the jobs under way would hold the interpreter's exit until they end
+                for process in list((getattr(self._pool, "_processes", None) or {}).values()):
+                    process.terminate()
+            self._pool.shutdown(wait=wait, cancel_futures=True)
             self._pool = None
+        if self._sigterm is not None:
+            signal.signal(signal.SIGTERM, self._sigterm)
+            self._sigterm = None
+
+
+def die_with_parent(parent: int) -> None:
+    """Worker initializer: the kernel kills this process when its parent dies, however it dies
+    (SIGKILL too), so no worker outlives the run (Linux ``PR_SET_PDEATHSIG``; elsewhere a no-op)."""
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        pr_set_pdeathsig = 1
+        ctypes.CDLL(None, use_errno=True).prctl(pr_set_pdeathsig, signal.SIGKILL, 0, 0, 0)
+    if os.getppid() != parent:  # the parent died before the request took effect
+        os._exit(1)
+
+
+def _exit_on_sigterm():
+    """Make SIGTERM end the run like Ctrl-C does (unwinding, so the pool is shut down); returns the
+    handler it replaced, or None where it replaced nothing (a handler was set, or not the main thread)."""
+
+    def stop(signum, frame):
+        raise SystemExit(128 + signum)
+
+    try:
+        if signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL:
+            return None
+        return signal.signal(signal.SIGTERM, stop)
+    except ValueError:  # not the main thread
+        return None
 
 
 def physics_episode(job: dict) -> Rollout:

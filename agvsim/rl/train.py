@@ -36,10 +36,9 @@ import torch
 
 from .. import tomlio
 from ..atomic import write_text_atomic
-from ..grid import GridCore
-from ..grid.asynchronous import AsyncGridCore
 from ..layout import PRESETS, Layout, layout_record, layout_sha256, resolve_layout
 from ..metrics import TRAINING_CSV
+from ..worlds import make_world, world_entry
 from .checkpoint import (
     CheckpointError,
     check_fits,
@@ -71,12 +70,14 @@ class Convergence:
 
 
 def build_world(cfg: TrainConfig, layout: Layout):
-    """The world of ``cfg.world``: ``n_envs`` envs of the grid, the asynchronous grid or physics."""
-    if cfg.world == "async-grid":
-        return AsyncGridCore(layout, cfg.grid, n_envs=cfg.n_envs, timing=cfg.timing)
-    if cfg.world == "physics":
+    """The world of ``cfg.world`` (:mod:`agvsim.worlds`): ``n_envs`` envs of a batched world, its
+    parameters taken from the config's fields of the same names (``timing``); a world of one env
+    (physics) plays the ``n_envs`` episodes in worker processes (:class:`PhysicsPool`)."""
+    entry = world_entry(cfg.world)
+    if not entry.batched:
         return PhysicsPool(layout, cfg)
-    return GridCore(layout, cfg.grid, n_envs=cfg.n_envs)
+    parameters = {name: getattr(cfg, name) for name in entry.parameters}
+    return make_world(cfg.world, layout, cfg.grid, cfg.n_envs, **parameters)
 
 
 def _initialise(net: ActorCritic, cfg: TrainConfig, layout: Layout) -> None:
@@ -165,12 +166,12 @@ class Trainer:
     def iterate(self) -> dict[str, float]:
         """One rollout (an episode in every env) and one PPO update."""
         task_seed = self.world_seed if self.cfg.fixed_tasks else None
-        if self.cfg.world == "grid":
-            rollout = collect(self.core, self.net, self.window, self.rng, task_seed=task_seed)
-        elif self.cfg.world == "async-grid":
+        if isinstance(self.core, PhysicsPool):
+            rollout = self.core.collect(self.net, self.window, self.rng, task_seed=task_seed)
+        elif world_entry(self.cfg.world).out_of_step:  # one sample per decision
             rollout = collect_decisions(self.core, self.net, self.window, self.rng, task_seed=task_seed)
         else:
-            rollout = self.core.collect(self.net, self.window, self.rng, task_seed=task_seed)
+            rollout = collect(self.core, self.net, self.window, self.rng, task_seed=task_seed)
         stats = update(self.net, self.optimizer, rollout, self.cfg.ppo, self.rng, self.window)
         self.last_update = stats
         self.iteration += 1

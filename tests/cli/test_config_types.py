@@ -94,13 +94,13 @@ def test_the_cli_refuses_a_bad_config_before_any_run_folder_exists(capsys, tmp_p
 def test_a_name_flag_that_leaves_runs_dir_is_refused(capsys, tmp_path):
     runs = tmp_path / "runs"
     assert main(["train", "--name", "../escape", "--runs-dir", str(runs)]) == 2
-    assert capsys.readouterr().err == f"""agvsim: error: field 'name' = "../escape": expected {FOLDER}\n"""
+    assert capsys.readouterr().err == f"""agvsim: error: --name "../escape": expected {FOLDER}\n"""
     assert not runs.exists() and not (tmp_path / "escape").exists()
 
 
 def test_range_flags_get_the_same_checks_as_files(capsys, tmp_path):
     assert main(["train", "--ppo.lr", "-1", "--runs-dir", str(tmp_path / "runs")]) == 2
-    assert capsys.readouterr().err == "agvsim: error: field 'ppo.lr' = -1.0: expected a number > 0\n"
+    assert capsys.readouterr().err == "agvsim: error: --ppo.lr -1.0: expected a number > 0\n"
     assert not (tmp_path / "runs").exists()
 
 
