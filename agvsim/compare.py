@@ -36,13 +36,14 @@ from pathlib import Path
 import numpy as np
 
 from .atomic import write_atomic, write_text_atomic
-from .episode import Hook, make_world, run_episodes
+from .episode import Hook, run_episodes
 from .grid import GridConfig
 from .grid.lifecycle import LEG1
 from .layout import Layout, resolve_layout
 from .metrics import METRICS, Metric
 from .planners import lower_bound
 from .planners.solvers import fits
+from .worlds import deliveries, make_world
 
 LARGE = "warehouse-10x10"
 """The larger generated warehouse: 10 x 10 groups of 2 x 3 shelves (31 x 41 cells, 600 shelves)."""
@@ -149,7 +150,6 @@ class Deliveries(Hook):
 
     def on_reset(self, world, episodes):
         layout = world.layout
-        self.before = world.counters["tasks_done"].copy()
         self.first = np.full(world.pos.shape, -1, dtype=np.int64)
         self.last = np.zeros(world.n_envs, dtype=np.int64)
         self.gap = np.zeros(world.n_envs, dtype=np.int64)
@@ -163,9 +163,7 @@ class Deliveries(Hook):
                 self.bound[e, i] = lower_bound(layout, [world.pos[e, i]], [[pick, out]])
 
     def on_step(self, world, actions, result, running):
-        done = world.counters["tasks_done"]
-        new = (done > self.before) & running[:, None]
-        self.before = done.copy()
+        new = deliveries(result, running)
         if new.any():
             t = np.broadcast_to(world.t[:, None], new.shape)
             first = new & (self.first < 0)

@@ -11,13 +11,15 @@ Seed rule (:mod:`agvsim.seeding`): episode ``k`` of a batch seeded with ``seed``
 pair (:func:`actor_rngs`), so an actor that draws random numbers must draw env ``k``'s from
 ``rngs[k]`` only.
 
-The runner plays ``episodes`` episodes in batches of the world's ``n_envs``: the grid world
-(:class:`~agvsim.grid.GridCore`, many envs at once, no auto-reset) plays episode ``k`` in env
-``k``; the physics world (one env) plays them in turn. An episode ends when the world ends it
+The runner plays ``episodes`` episodes of any :class:`~agvsim.worlds.World` (a registered one,
+built by name with :func:`~agvsim.worlds.make_world`), using nothing but that protocol, in batches
+of the world's ``n_envs``: a batched world (the grid, many envs at once, no auto-reset) plays
+episode ``k`` in env ``k``; a world of one env (physics) plays them in turn. An episode ends when the world ends it
 (every AGV finished, or ``max_steps``) or at the first :class:`Stop` condition it meets; a stop
 the world cannot honour raises :class:`StopError` before anything runs. :class:`Hook` s see
-every reset, step and episode end (videos, traces); ``trace=True`` records an
-:class:`EpisodeTrace` per episode.
+every reset, step and episode end (videos, traces) and read what happened in a step from its
+:class:`~agvsim.worlds.StepResult` events; ``trace=True`` records an :class:`EpisodeTrace` per
+episode.
 """
 
 from __future__ import annotations
@@ -25,16 +27,15 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Literal, Protocol, runtime_checkable
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from .layout import Layout
 from .seeding import RowGenerators, actor_rngs, episode_seed
+from .worlds import EVENTS, FleetView, World, make_world, simulated_seconds
 
 __all__ = [
     "EVENTS",
-    "EXECUTIONS",
     "Actor",
     "EpisodeTrace",
     "Episodes",
@@ -43,108 +44,13 @@ __all__ = [
     "RowGenerators",
     "Stop",
     "StopError",
-    "World",
     "actor_rngs",
-    "clock",
     "episode_seed",
     "episode_success",
     "make_world",
     "run_episodes",
     "tasks_per_episode",
 ]
-
-World = Literal["grid", "async-grid", "physics"]
-
-
-def _read_only(array: np.ndarray) -> np.ndarray:
-    view = array.view()
-    view.flags.writeable = False
-    return view
-
-
-class FleetView:
-    """A read-only window on a world (``GridCore`` or the physics core) for actors that plan.
-
-    Arrays are views that cannot be written (``[n_envs, n_agvs]`` unless said), so an actor can
-    never change the world it acts in; they reflect the world as it is when ``act`` is called.
-    """
-
-    def __init__(self, world):
-        self._world = world
-
-    @property
-    def layout(self) -> Layout:
-        return self._world.layout
-
-    @property
-    def n_envs(self) -> int:
-        return self._world.n_envs
-
-    @property
-    def n_agvs(self) -> int:
-        return self._world.n_agvs
-
-    @property
-    def lifelong(self) -> bool:
-        """AGVs keep taking tasks (else each env's episode ends once every AGV is finished)."""
-        return self._world.config.lifelong
-
-    @property
-    def pos(self) -> np.ndarray:
-        """Cell of every AGV."""
-        return _read_only(self._world.pos)
-
-    @property
-    def target(self) -> np.ndarray:
-        """Cell each AGV is heading for now (its own cell when idle)."""
-        return _read_only(self._world.target)
-
-    @property
-    def phase(self) -> np.ndarray:
-        """Leg of each AGV's task (``agvsim.grid.lifecycle`` IDLE, LEG1, LEG2, PARK)."""
-        return _read_only(self._world.phase)
-
-    @property
-    def failed(self) -> np.ndarray:
-        """AGVs that broke down (obstacles for the rest of the episode)."""
-        return _read_only(self._world.failed)
-
-    @property
-    def frozen(self) -> np.ndarray:
-        """AGVs that do not move any more this episode: failed or finished."""
-        return _read_only(self._world.frozen)
-
-    @property
-    def io_wait(self) -> np.ndarray:
-        """AGVs on an I/O leg waiting (at a parking cell) for a point of their role."""
-        return _read_only(self._world.io_wait)
-
-    @property
-    def t(self) -> np.ndarray:
-        """``[n_envs]`` steps since each env's episode began."""
-        return _read_only(self._world.t)
-
-    @property
-    def io_open(self) -> np.ndarray:
-        """``[n_envs, n_io]`` which I/O points are open."""
-        return _read_only(self._world.io_open)
-
-    @property
-    def ready(self) -> np.ndarray:
-        """AGVs whose move the world takes from the next ``act``: every AGV in the grid and in
-        lock-step physics; in asynchronous physics those whose own move has just ended (the
-        others' entries are ignored, so an actor that keeps per-AGV history updates only these)."""
-        ready = getattr(self._world, "ready", None)
-        if ready is None:
-            ready = np.ones((self.n_envs, self.n_agvs), dtype=bool)
-        return _read_only(ready)
-
-    def distances(self, env: int, slot: np.ndarray, cell: np.ndarray) -> np.ndarray:
-        """Path distances ``path_dist[slot, cell]`` as env ``env`` routes now (around failed AGVs).
-
-        ``slot`` is ``layout.target_slot[target_cell]``; see :class:`agvsim.grid.routing.EnvDistances`.
-        """
-        return self._world.routes.lookup(np.asarray(env), np.asarray(slot), np.asarray(cell))
 
 
 @runtime_checkable
@@ -201,7 +107,7 @@ class Stop:
         if self.sim_seconds is not None:
             if not (isinstance(self.sim_seconds, int | float) and self.sim_seconds >= 0):
                 raise StopError(f"stop sim_seconds={self.sim_seconds!r}: expected a number >= 0")
-            if clock(world) is None:
+            if not world.simulated:
                 raise StopError(
                     f"stop sim_seconds={self.sim_seconds}: the grid world has no clock (it counts "
                     "steps); stop it by steps or tasks, or run the physics world"
@@ -213,9 +119,9 @@ class Stop:
         if self.steps is not None:
             hit |= world.t >= self.steps
         if self.tasks is not None:
-            hit |= world.counters["tasks_done"].sum(axis=1) >= self.tasks
+            hit |= world.task_counts()[1] >= self.tasks
         if self.sim_seconds is not None:
-            hit |= clock(world) >= self.sim_seconds - 1e-9
+            hit |= simulated_seconds(world) >= self.sim_seconds - 1e-9
         return hit
 
 
@@ -229,12 +135,6 @@ def tasks_per_episode(world) -> int:
     return int(gen.csv_batch.valid.sum()) if gen.csv_batch is not None else int(gen.n)
 
 
-def clock(world) -> np.ndarray | None:
-    """``[n_envs]`` simulated seconds since the episode began, or None for a world without a clock."""
-    data = getattr(world, "data", None)  # the physics world's MuJoCo data (reset to 0 with the episode)
-    return None if data is None else np.full(world.n_envs, float(data.time))
-
-
 # ---------------------------------------------------------------------- hooks and traces
 class Hook:
     """Called by :func:`run_episodes` in this order, for every batch: ``on_reset`` once, then
@@ -246,16 +146,12 @@ class Hook:
         """A batch started: env ``e`` plays episode ``episodes[e]``."""
 
     def on_step(self, world, actions: np.ndarray, result, running: np.ndarray) -> None:
-        """The world stepped with ``actions``; ``running`` marks the envs whose episode goes on
-        being recorded (those ending in this step included)."""
+        """The world stepped with ``actions`` and returned ``result`` (its ``events`` say what
+        happened, e.g. :func:`~agvsim.worlds.deliveries`); ``running`` marks the envs whose
+        episode goes on being recorded (those ending in this step included)."""
 
     def on_end(self, world, env: int, episode: int, metrics: dict[str, float]) -> None:
         """Episode ``episode`` (in env ``env``) ended with ``metrics``."""
-
-
-EVENTS = ("task_done", "conflict", "obstacle_hit", "finished", "failed")
-"""Kinds of :attr:`EpisodeTrace.events`: a delivery, a move refused by another AGV or by a static
-obstacle, an AGV finished (episode mode) or broken down."""
 
 
 @dataclass
@@ -291,74 +187,53 @@ class EpisodeTrace:
     """Physics: ``[T + 1]`` simulated seconds since the episode began."""
 
 
-_STATE = {
-    "targets": lambda world: world.target,
-    "phases": lambda world: world.phase,
-    "kinds": lambda world: world.task["kind"],
-    "failed": lambda world: world.failed,
-    "done": lambda world: world.done,
-    "io_open": lambda world: world.io_open,
-}
-"""The per-step world state a trace records for drawing, by :class:`EpisodeTrace` field."""
+_STATE = ("target", "phase", "kind", "failed", "done", "io_open")
+"""The per-step world state a trace records for drawing: :class:`~agvsim.worlds.FleetView` fields,
+recorded as the :class:`EpisodeTrace` fields ``targets``, ``phases``, ``kinds``, ``failed``,
+``done`` and ``io_open``."""
+_TRACE_FIELD = dict(zip(_STATE, ("targets", "phases", "kinds", "failed", "done", "io_open"), strict=True))
 
 
 class _Tracer(Hook):
-    """The hook behind ``trace=True``."""
+    """The hook behind ``trace=True``: records the world's state and its step events."""
 
     def __init__(self):
         self.traces: dict[int, EpisodeTrace] = {}
 
     def on_reset(self, world, episodes):
         self.episodes = episodes
+        self.view = world.view
         self.cells, self.moves, self.events = [world.pos.copy()], [], [[] for _ in episodes]
-        self.physics = hasattr(world, "driver")
-        self.poses, self.contacts = ([_poses(world)], []) if self.physics else (None, None)
-        self.state = {name: [get(world).copy()] for name, get in _STATE.items()}
-        self.times = [clock(world)] if self.physics else None
-        self.before = _event_state(world)
+        self.physics = world.simulated  # poses, contacts and simulated times
+        self.poses, self.contacts = ([world.poses()], []) if self.physics else (None, None)
+        self.state = {name: [getattr(self.view, name).copy()] for name in _STATE}
+        self.times = [world.clock()] if self.physics else None
 
     def on_step(self, world, actions, result, running):
         self.cells.append(world.pos.copy())
         self.moves.append(np.array(actions, dtype=np.int64))
         if self.physics:
-            self.poses.append(_poses(world))
-            self.contacts.append(world.last_report.contact_ticks.copy())
-            self.times.append(clock(world))
-        for name, get in _STATE.items():
-            self.state[name].append(get(world).copy())
-        now = _event_state(world)
-        for kind, new, old in zip(EVENTS, now, self.before, strict=True):
-            e, i = np.nonzero((new > old) & running[:, None])
+            self.poses.append(world.poses())
+            self.contacts.append(world.contacts())
+            self.times.append(world.clock())
+        for name in _STATE:
+            self.state[name].append(getattr(self.view, name).copy())
+        step = len(self.moves)
+        for kind, happened in result.events.items():
+            e, i = np.nonzero(happened & running[:, None])
             for env, agv in zip(e.tolist(), i.tolist(), strict=True):
-                self.events[env].append((len(self.moves), agv, kind))
-        self.before = now
+                self.events[env].append((step, agv, kind))
 
     def on_end(self, world, env, episode, metrics):
         self.traces[episode] = EpisodeTrace(
             cells=np.stack(self.cells)[:, env],
             moves=np.stack(self.moves)[:, env] if self.moves else np.zeros((0, world.n_agvs), np.int64),
             events=self.events[env],
-            poses=np.stack(self.poses) if self.physics else None,
-            contacts=(np.stack(self.contacts) if self.contacts else None) if self.physics else None,
+            poses=np.stack(self.poses)[:, env] if self.physics else None,
+            contacts=(np.stack(self.contacts)[:, env] if self.contacts else None) if self.physics else None,
             times=np.stack(self.times)[:, env] if self.physics else None,
-            **{name: np.stack(states)[:, env] for name, states in self.state.items()},
+            **{_TRACE_FIELD[name]: np.stack(states)[:, env] for name, states in self.state.items()},
         )
-
-
-def _poses(world) -> np.ndarray:
-    xy, yaw = world.driver.poses()
-    return np.concatenate([xy, yaw[:, None]], axis=1)
-
-
-def _event_state(world) -> tuple[np.ndarray, ...]:
-    c = world.counters
-    return (
-        c["tasks_done"].copy(),
-        c["conflicts"].copy(),
-        c["obstacle_hits"].copy(),
-        world.done.copy(),
-        world.failed.copy(),
-    )
 
 
 # ---------------------------------------------------------------------- the runner
@@ -373,7 +248,7 @@ class Episodes:
 
 
 def run_episodes(
-    world,
+    world: World,
     actor: Actor,
     episodes: int = 1,
     seed: int = 0,
@@ -386,8 +261,9 @@ def run_episodes(
     """Play ``episodes`` seeded episodes of ``world`` with ``actor``; returns their metrics.
 
     Args:
-        world: a :class:`~agvsim.grid.GridCore` without auto-reset, or the physics core (see
-            :func:`make_world`); it is reset here, batch by batch (``n_envs`` episodes each).
+        world: a :class:`~agvsim.worlds.World` without auto-reset (see
+            :func:`~agvsim.worlds.make_world`); it is reset here, batch by batch (``n_envs``
+            episodes each).
         actor: what moves the AGVs (:mod:`agvsim.actors` makes one from a name or checkpoint).
         episodes: how many; episode ``k`` is episode ``k`` of ``seed`` (the seed rule).
         seed: seeds the world and the actor's generators.
@@ -415,7 +291,7 @@ def run_episodes(
     stop.check(world)
     tracer = _Tracer() if trace else None
     hooks = [*hooks, *([tracer] if tracer is not None else [])]
-    view = FleetView(world)
+    view = world.view
     n_envs = world.n_envs
     end = first_episode + episodes
     metrics: dict[int, dict[str, float]] = {}  # by episode number
@@ -462,40 +338,5 @@ def episode_success(world, envs: np.ndarray) -> np.ndarray:
     """1 where every task created in the episode was delivered; NaN in lifelong mode."""
     if world.config.lifelong:
         return np.full(len(envs), math.nan)
-    return (world.queue.done[envs] == world.queue.created[envs]).astype(np.float64)
-
-
-EXECUTIONS = ("lockstep", "async", "async-reserve")
-"""How the physics world executes moves: ``lockstep`` (every AGV moves together, refereed by the
-grid's conflict rule), ``async`` (each AGV decides when its own move ends, kept apart only by its
-safety layer and the policy's masks) and ``async-reserve`` (that plus cell reservation)."""
-
-
-def make_world(
-    world: World, layout: Layout, config, episodes: int = 1, physics=None, execution: str = "lockstep"
-):
-    """A world for :func:`run_episodes`: ``grid`` (``episodes`` envs, one batch), ``async-grid``
-    (the same with random move durations, :class:`~agvsim.grid.asynchronous.AsyncGridCore`) or
-    ``physics`` (one env; ``physics`` is its :class:`~agvsim.physics.config.PhysicsConfig`,
-    ``execution`` one of :data:`EXECUTIONS`, or an :class:`~agvsim.physics.asynchronous.AsyncConfig`)."""
-    if world == "grid":
-        from .grid import GridCore
-
-        return GridCore(layout, config, n_envs=episodes)
-    if world == "async-grid":
-        from .grid.asynchronous import AsyncGridCore
-
-        return AsyncGridCore(layout, config, n_envs=episodes)
-    if world == "physics":
-        if execution == "lockstep":
-            from .physics.world import PhysicsCore
-
-            return PhysicsCore(layout, config, physics)
-        from .physics.asynchronous import AsyncConfig, AsyncPhysicsCore
-
-        if not isinstance(execution, AsyncConfig):
-            if execution not in EXECUTIONS:
-                raise ValueError(f"execution must be one of {', '.join(EXECUTIONS)}, got {execution!r}")
-            execution = AsyncConfig(safety="reservation" if execution == "async-reserve" else "local")
-        return AsyncPhysicsCore(layout, config, physics, execution)
-    raise ValueError(f"world must be 'grid', 'async-grid' or 'physics', got {world!r}")
+    created, delivered = world.task_counts()
+    return (delivered[envs] == created[envs]).astype(np.float64)

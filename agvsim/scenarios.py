@@ -59,9 +59,10 @@ from typing import Literal
 
 import numpy as np
 
-from .episode import Hook, clock
+from .episode import Hook
 from .tasks import INBOUND, OUTBOUND
 from .typed import ConfigError, read, setting, show
+from .worlds import deliveries, simulated_seconds
 
 EVENT_KINDS = ("fail_agv", "insert_task", "set_io")
 """Scenario tables, named after the world event each applies."""
@@ -248,7 +249,7 @@ class ScenarioHook(Hook):
         n = world.n_envs
         self.episodes = episodes
         self._next = np.zeros(n, dtype=np.int64)  # first event not yet applied, per env
-        self._done = [[int(world.queue.done[e])] for e in range(n)]  # deliveries after each step
+        self._done = [[int(d)] for d in world.task_counts()[1]]  # deliveries so far, after each step
         self._clock = [[_seconds(world, e)] for e in range(n)]
         self._returned: list[set[int]] = [set() for _ in range(n)]
         self._reassigned: list[set[int]] = [set() for _ in range(n)]
@@ -264,8 +265,9 @@ class ScenarioHook(Hook):
         self._apply(world, np.ones(n, dtype=bool))
 
     def on_step(self, world, actions, result, running) -> None:
+        delivered = deliveries(result, running).sum(axis=1)
         for e in np.flatnonzero(running).tolist():
-            self._done[e].append(int(world.queue.done[e]))
+            self._done[e].append(self._done[e][-1] + int(delivered[e]))
             self._clock[e].append(_seconds(world, e))
             held = set(world.task["task_id"][e][world.task["task_id"][e] >= 0].tolist())
             self._reassigned[e] |= self._returned[e] & held
@@ -350,7 +352,7 @@ def recovery_steps(done: np.ndarray, step: int, window: int) -> int | None:
 
 
 def _seconds(world, env: int) -> float | None:
-    now = clock(world)
+    now = simulated_seconds(world)
     return None if now is None else float(now[env])
 
 

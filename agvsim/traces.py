@@ -5,8 +5,9 @@ simulation that may differ (another machine, another build, a policy file that h
 :func:`save_trace` writes everything a replay needs into one file: the
 :class:`~agvsim.episode.EpisodeTrace` arrays, and a JSON header with the warehouse itself (its
 data and sha256, as a checkpoint embeds it: :func:`agvsim.layout.layout_record`), the
-:class:`~agvsim.grid.GridConfig`, the world (grid or physics, how physics executed moves and its
-:class:`~agvsim.physics.config.PhysicsConfig`), the actor's name, the seed and episode index, the
+:class:`~agvsim.grid.GridConfig`, the world (its registered name, :mod:`agvsim.worlds`; for a
+physical world how it executed moves and its :class:`~agvsim.physics.config.PhysicsConfig`), the
+actor's name, the seed and episode index, the
 step time and the episode's metrics. :func:`load_trace` checks all of it and returns a
 :class:`SavedTrace`; whatever is wrong is one :class:`TraceError` line naming the file.
 
@@ -28,10 +29,11 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .atomic import read_bytes, write_atomic
-from .episode import EVENTS, EXECUTIONS, EpisodeTrace
+from .episode import EpisodeTrace
 from .grid import GridConfig
 from .layout import Layout, layout_from_record, layout_record
 from .typed import read
+from .worlds import EVENTS, EXECUTIONS, world_entry, world_names
 
 if TYPE_CHECKING:
     from .physics.config import PhysicsConfig
@@ -40,7 +42,6 @@ FORMAT = "agvsim-trace"
 VERSION = 1
 HEADER = "header"
 """The member holding the JSON header (UTF-8 bytes as a ``uint8`` array)."""
-WORLDS = ("grid", "physics")
 
 _DATE = (1980, 1, 1, 0, 0, 0)  # the earliest date a zip can hold: no wall clock in the file
 _STATE = ("targets", "phases", "kinds", "failed", "done", "io_open")
@@ -61,11 +62,11 @@ class SavedTrace:
     layout: Layout
     config: GridConfig
     world: str
-    """``grid`` or ``physics``."""
+    """The registered name of the world it ran in (:func:`agvsim.worlds.world_names`)."""
     execution: str | None
-    """How the physics world executed moves (:data:`agvsim.episode.EXECUTIONS`); None for grid."""
+    """How a physical world executed moves (:data:`agvsim.worlds.EXECUTIONS`); None otherwise."""
     physics: PhysicsConfig | None
-    """The :class:`~agvsim.physics.config.PhysicsConfig` of a physics trace; None for grid."""
+    """The :class:`~agvsim.physics.config.PhysicsConfig` of a physical world; None otherwise."""
     actor: str
     seed: int
     episode: int
@@ -102,26 +103,26 @@ def save_trace(
         path: the file to write (its folder is created).
         trace: an episode recorded with ``run_episodes(..., trace=True)``.
         layout, config: the warehouse and grid world it ran in.
-        world: ``grid`` or ``physics``; a physics trace needs ``poses`` and ``times``.
+        world: a registered world name; a physical world's trace needs ``poses`` and ``times``.
         actor: the name of what chose the moves (shown by ``agvsim render``).
         seed, episode: which episode of which seed it was (the seed rule).
         step_time: seconds per grid step (default ``config.cell_size / config.speed``).
-        execution: physics only: ``lockstep`` (the default), ``async`` or ``async-reserve``.
-        physics: physics only: its ``PhysicsConfig`` (default ``PhysicsConfig()``).
+        execution: physical worlds only: ``lockstep`` (the default), ``async`` or ``async-reserve``.
+        physics: physical worlds only: its ``PhysicsConfig`` (default ``PhysicsConfig()``).
         metrics: the episode's metrics, as the runner reported them.
 
     Raises:
         ValueError: the trace lacks arrays the file needs or they disagree (one line).
     """
-    if world not in WORLDS:
-        raise ValueError(f"trace world must be one of {', '.join(WORLDS)}, got {world!r}")
-    if world == "physics":
+    if world not in world_names():
+        raise ValueError(f"trace world must be one of {', '.join(world_names())}, got {world!r}")
+    if world_entry(world).physical:
         from .physics.config import PhysicsConfig
 
-        execution = execution or "lockstep"
+        execution = execution or EXECUTIONS[0]
         physics = physics or PhysicsConfig()
     elif execution is not None or physics is not None:
-        raise ValueError("a grid trace has no physics execution or physics config")
+        raise ValueError(f"a {world} trace has no physics execution or physics config")
     header = {
         "format": FORMAT,
         "version": VERSION,
@@ -180,7 +181,7 @@ def load_trace(path: str | Path) -> SavedTrace:
     layout = _layout(header, path)
     config = _config(header, path)
     physics = None
-    if header["world"] == "physics":
+    if world_entry(header["world"]).physical:
         from .physics.config import PhysicsConfig
 
         physics = _typed(PhysicsConfig, header["physics"], path, "physics")
@@ -242,9 +243,9 @@ def _header(members: dict, path: Path) -> dict:
         value = header.get(key)
         if not isinstance(value, kind) or isinstance(value, bool):
             raise TraceError(f"{path}: trace header field '{key}' is missing or of the wrong type")
-    if header["world"] not in WORLDS:
-        raise TraceError(f"{path}: trace world {header['world']!r} is not one of {', '.join(WORLDS)}")
-    if header["world"] == "physics" and header.get("execution") not in EXECUTIONS:
+    if header["world"] not in world_names():
+        raise TraceError(f"{path}: trace world {header['world']!r} is not one of {', '.join(world_names())}")
+    if world_entry(header["world"]).physical and header.get("execution") not in EXECUTIONS:
         raise TraceError(
             f"{path}: trace execution {header.get('execution')!r} is not one of {', '.join(EXECUTIONS)}"
         )
@@ -274,7 +275,7 @@ def _typed(cls, data, path: Path, field: str):
 # ---------------------------------------------------------------------- consistency
 def _check(arrays: dict, header: dict, layout: Layout, config: GridConfig, where: str, error) -> None:
     """Every array the file needs, with shapes, types and values that agree with each other."""
-    physics = header["world"] == "physics"
+    physics = world_entry(header["world"]).physical
     for name in (*_REQUIRED, *(_PHYSICS_REQUIRED if physics else ())):
         if name not in arrays:
             raise error(f"{where}: trace has no '{name}' array")

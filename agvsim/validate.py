@@ -38,25 +38,30 @@ from pathlib import Path
 import numpy as np
 
 from .atomic import check_writable, write_atomic, write_text_atomic
-from .episode import Hook, clock, make_world, run_episodes, tasks_per_episode
+from .episode import Hook, run_episodes, tasks_per_episode
 from .grid import GridConfig
 from .typed import FOLDER_NAME, check, is_folder_name, setting
+from .worlds import deliveries, make_world, world_entry
 
-RUNGS = (
-    "grid",
-    "async-grid",
-    "lockstep",
-    "async",
-    "async-reserve",
-    "sensor-noise",
-    "actuator-noise",
-    "variation",
-)
+LADDER: dict[str, tuple[str, dict]] = {
+    "grid": ("grid", {}),
+    "async-grid": ("async-grid", {}),
+    "lockstep": ("physics", {"execution": "lockstep"}),
+    "async": ("physics", {"execution": "async"}),
+    "async-reserve": ("physics", {"execution": "async-reserve"}),
+    "sensor-noise": ("physics", {"execution": "async-reserve"}),
+    "actuator-noise": ("physics", {"execution": "async-reserve"}),
+    "variation": ("physics", {"execution": "async-reserve"}),
+}
+"""Each rung, lowest first: the registered world it runs in (:mod:`agvsim.worlds`) and that
+world's parameters; the noise rungs also take their :mod:`agvsim.physics.fidelity` noise."""
+RUNGS = tuple(LADDER)
 """The fidelity ladder, lowest first (see the module docstring)."""
-BATCHED_RUNGS = ("grid", "async-grid")
-"""Rungs played in one batched grid world (one job each, every episode at once)."""
+BATCHED_RUNGS = tuple(rung for rung, (world, _) in LADDER.items() if world_entry(world).batched)
+"""Rungs played in one batched world (one job each, every episode at once)."""
 NOISE_RUNGS = ("sensor-noise", "actuator-noise", "variation")
-"""Rungs that add :mod:`agvsim.physics.fidelity` noise on top of ``async-reserve``."""
+"""Rungs that add :mod:`agvsim.physics.fidelity` noise (``agvsim.physics.fidelity.RUNGS``, by the
+same names) on top of ``async-reserve``."""
 
 
 @dataclass(frozen=True)
@@ -86,48 +91,40 @@ class Timeline(Hook):
     def __init__(self):
         self.episodes: dict[int, dict] = {}
 
-    def _now(self, world) -> np.ndarray:
-        t = clock(world)
-        return t if t is not None else world.t.astype(np.float64) * world.step_time
-
     def on_reset(self, world, episodes) -> None:
-        self._done = world.queue.done.copy()
         self._last = np.full(world.n_envs, np.nan)
 
     def on_step(self, world, actions, result, running) -> None:
-        delivered = (world.queue.done > self._done) & running
-        self._last = np.where(delivered, self._now(world), self._last)
-        self._done = world.queue.done.copy()
+        delivered = deliveries(result, running).any(axis=1)
+        self._last = np.where(delivered, world.clock(), self._last)
 
     def on_end(self, world, env, episode, metrics) -> None:
         moves = getattr(world, "move_durations", None)
         self.episodes[episode] = {
             "makespan_s": float(self._last[env]),
-            "episode_s": float(self._now(world)[env]),
-            "tasks_created": float(world.queue.created[env]),  # inserted tasks count too
+            "episode_s": float(world.clock()[env]),
+            "tasks_created": float(world.task_counts()[0][env]),  # inserted tasks count too
             "move_durations": [] if moves is None else [float(m) for m in moves()],
         }
 
 
 def build_world(rung: str, layout, config: GridConfig, episodes: int, seed: int, physics=None):
-    """The world of ``rung`` (the grid rungs: ``episodes`` envs at once; physics: one env)."""
-    if rung not in RUNGS:
+    """The world of ``rung`` (:data:`LADDER`; a batched world: ``episodes`` envs at once;
+    physics: one env, with ``physics`` or the default config, plus the rung's noise seeded by ``seed``)."""
+    if rung not in LADDER:
         raise ValueError(f"unknown rung {rung!r}: expected one of {', '.join(RUNGS)}")
-    if rung in BATCHED_RUNGS:
-        return make_world(rung, layout, config, episodes)
-    from .physics.config import PhysicsConfig
+    world, parameters = LADDER[rung]
+    if world_entry(world).physical:
+        from .physics.config import PhysicsConfig
 
-    physics = physics or PhysicsConfig()
-    if rung == "lockstep":
-        return make_world("physics", layout, config, physics=physics)
-    if rung in NOISE_RUNGS:
-        from dataclasses import replace
+        physics = physics or PhysicsConfig()
+        if rung in NOISE_RUNGS:
+            from dataclasses import replace
 
-        from .physics.fidelity import RUNGS as FIDELITY
+            from .physics.fidelity import RUNGS as FIDELITY
 
-        physics = replace(physics, fidelity=replace(FIDELITY[rung], seed=seed))
-    execution = "async" if rung == "async" else "async-reserve"
-    return make_world("physics", layout, config, physics=physics, execution=execution)
+            physics = replace(physics, fidelity=replace(FIDELITY[rung], seed=seed))
+    return make_world(world, layout, config, episodes, physics=physics, **parameters)
 
 
 def rung_job(job: dict) -> dict:

@@ -8,6 +8,8 @@ from typing import Literal
 from .args import LAYOUT, MAX_STEPS, N_AGVS, Switch, UsageError, one_actor, positive
 from .output import print_bench, print_pairs
 
+SIDE_BY_SIDE = "side-by-side"
+"""A kind of video, not a world: the grid raster beside the physics, with the same seed."""
 PHYSICS_STEPS = 16
 """Env steps a physics video shows when no duration is given: about 30 s of video at ``--speed 2``."""
 
@@ -105,9 +107,9 @@ def render(
     )
     lay = None if checkpoint is not None else layout
     out = _writable_video(out or Path("renders") / f"{world}-rollout.mp4", gif)
-    if world != "grid" and steps is None and video_seconds is None and tasks is None:
+    if _physical(world) and steps is None and video_seconds is None and tasks is None:
         steps = PHYSICS_STEPS
-    if world == "grid":
+    if not _physical(world):
         from ..render.grid_film import render_grid_rollout
 
         result = render_grid_rollout(
@@ -124,7 +126,7 @@ def render(
         result = render_physics_rollout(
             lay, config, policy=name, steps=steps, seed=seed, out=out, fps=fps or 20, width=width,
             height=height, camera=camera, gif=gif, progress=not quiet, checkpoint=checkpoint,
-            side_by_side=world == "side-by-side", speed=speed, video_seconds=video_seconds, tasks=tasks,
+            side_by_side=world == SIDE_BY_SIDE, speed=speed, video_seconds=video_seconds, tasks=tasks,
             follow_agv=follow_agv, shadows=shadows,
         )  # fmt: skip
     if json:
@@ -150,15 +152,16 @@ def _writable_video(out: Path, gif: bool) -> Path:
 
 def _render_trace(trace: Path, world: str, out: Path | None, *, fps, **options) -> dict:
     """Draw a saved trace: the grid raster for grid traces and ``--world grid``, else a physics replay."""
-    if world != "grid":
+    if _physical(world):
         from ..render.egl import ensure_egl
 
         ensure_egl()  # before the trace's physics config imports mujoco
     from ..traces import load_trace
 
     saved = load_trace(trace)
-    kind = "grid" if world == "grid" or saved.world == "grid" else world
-    if saved.world == "grid" and world == "side-by-side":
+    grid_only = not (_physical(world) and _physical(saved.world))  # the raster: no poses to show
+    kind = "grid" if grid_only else world
+    if not _physical(saved.world) and world == SIDE_BY_SIDE:
         raise UsageError(f"{trace}: a grid trace has no physics to show side by side (drop --world)")
     if not 0 <= options["follow_agv"] < saved.config.n_agvs:
         raise UsageError(
@@ -168,7 +171,7 @@ def _render_trace(trace: Path, world: str, out: Path | None, *, fps, **options) 
     out = _writable_video(out or Path("renders") / f"{kind}-trace.mp4", options["gif"])
     names = ("steps", "video_seconds", "tasks", "gif", "progress", "width", "height")
     common = {k: options[k] for k in names}
-    if kind == "grid":
+    if grid_only:
         from ..render.trace_replay import render_grid_trace
 
         return render_grid_trace(saved, out, fps=fps or 8, **common)
@@ -176,8 +179,16 @@ def _render_trace(trace: Path, world: str, out: Path | None, *, fps, **options) 
 
     return render_physics_trace(
         saved, out, fps=fps or 20, camera=options["camera"], follow_agv=options["follow_agv"],
-        side_by_side=kind == "side-by-side", speed=options["speed"], shadows=options["shadows"], **common,
+        side_by_side=kind == SIDE_BY_SIDE, speed=options["speed"], shadows=options["shadows"], **common,
     )  # fmt: skip
+
+
+def _physical(kind: str) -> bool:
+    """A video of ``kind`` (a world's name, or side-by-side) films physics (MuJoCo, EGL): the
+    registry says which worlds simulate bodies (:attr:`agvsim.worlds.WorldEntry.physical`)."""
+    from ..worlds import world_entry
+
+    return kind == SIDE_BY_SIDE or world_entry(kind).physical
 
 
 def bench_render(

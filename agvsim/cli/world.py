@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Literal
+from ..worlds import WorldName
 
 from ..layout import resolve_layout, save_layout
 from ..metrics import ROLLOUT_METRICS, format_metric, label
@@ -71,7 +71,7 @@ def rollout(
     episodes: int = 1,
     policy: str | None = None,
     checkpoint: Path | None = None,
-    world: Literal["grid", "physics"] = "grid",
+    world: WorldName = "grid",
     max_steps: int = MAX_STEPS,
     lifelong: Switch = False,
     json: bool = False,
@@ -87,7 +87,7 @@ def rollout(
         episodes: Episodes to run (the grid world runs them in one batch, physics in turn).
         policy: An actor name: random (masked moves, the default), shortest-path, or a planner.
         checkpoint: A trained policy (runs/NAME/checkpoint.pt), acting greedily, instead of --policy.
-        world: grid, or physics (MuJoCo; slower).
+        world: A registered world (agvsim.worlds): grid, async-grid (AGVs out of step) or physics (MuJoCo; slower).
         max_steps: Steps per episode (the paper: 50; a checkpoint brings its own).
         lifelong: AGVs keep taking new tasks (a checkpoint brings its own mode).
         json: Print every episode's metrics and their mean as JSON instead of a table.

@@ -45,8 +45,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..episode import FleetView, Hook, clock
+from ..episode import FleetView, Hook
 from ..planners.paths import PlanError
+from ..worlds import simulated_seconds
 from .base import PlannerActor
 from .replan import cbs_paths, holds, plan_key, windowed_plan
 
@@ -318,7 +319,7 @@ class MakespanHook(Hook):
 
     @staticmethod
     def _clock(world, times):
-        now = clock(world)
+        now = simulated_seconds(world)
         if now is None or times is None:
             return None
         for e, (t, s) in enumerate(zip(world.t.tolist(), now.tolist(), strict=True)):

@@ -38,8 +38,9 @@ from ..layout import Layout
 from ..moves import QUARTER_TURNS, Move
 from ..seeding import EnvGenerators
 from ..typed import check, setting
+from ..worlds import StepResult
 from .config import GridConfig
-from .core import GridCore, StepResult
+from .core import GridCore
 from .lifecycle import IDLE
 
 _WAIT = int(Move.WAIT)
@@ -130,7 +131,7 @@ class AsyncGridCore(GridCore):
 
     def step(self, actions) -> StepResult:
         """Start the ready AGVs' ``actions`` ``[E, N]``, advance one tick, then count the AGVs
-        whose move ended in it. Returns the grid's :class:`~agvsim.grid.core.StepResult`."""
+        whose move ended in it. Returns the worlds' :class:`~agvsim.worlds.StepResult`."""
         a = self._check_actions(actions)
         running = ~self.ended[:, None]
         start = self.ready & running

@@ -42,7 +42,7 @@ counts the queued tasks that failed AGVs made unreachable (``blocked``).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
 import numpy as np
 
@@ -53,6 +53,7 @@ from ..observation import Observer
 from ..reward import TERMS, as_dict, reward_terms, total
 from ..seeding import EnvGenerators
 from ..tasks import INBOUND, OUTBOUND, TaskBatch, TaskError, TaskGenerator
+from ..worlds import FleetView, StepEvents, StepResult, read_only
 from .config import GridConfig
 from .lifecycle import IDLE, LEG1, LEG2, PARK, PHASES, TIER_COST, TaskLifecycle, any_true
 from .queue import TaskQueue
@@ -69,32 +70,11 @@ class EventError(ValueError):
     the event, the env and the bad value."""
 
 
-@dataclass
-class StepResult:
-    """What one batched step returns (arrays over envs and AGVs)."""
-
-    obs: np.ndarray
-    """``[E, N, dim]`` float32 observations after the step (after auto-reset where it happened)."""
-    mask: np.ndarray
-    """``[E, N, 5]`` int8 action masks for the next step."""
-    reward: np.ndarray
-    """``[E, N]`` float32 total reward, the sum of ``terms``."""
-    terms: dict[str, np.ndarray]
-    """The five reward terms, each ``[E, N]``."""
-    agent_done: np.ndarray
-    """``[E, N]`` AGVs finished (parked with nothing left to do) or failed."""
-    terminated: np.ndarray
-    """``[E]`` every AGV of the env is finished or failed."""
-    truncated: np.ndarray
-    """``[E]`` the env reached ``max_steps`` first."""
-    final_envs: np.ndarray
-    """Indices of the envs whose episode ended this step (and were reset if auto-resetting)."""
-    final: dict[str, np.ndarray]
-    """Episode summaries of ``final_envs``: each metric an array over those envs."""
-
-
 class GridCore(TaskLifecycle):
-    """Batched grid world. See the module docstring for the rules."""
+    """Batched grid world. See the module docstring for the rules; a :class:`~agvsim.worlds.World`."""
+
+    simulated = False
+    """Its clock counts steps (:meth:`clock`); physics worlds simulate time."""
 
     def __init__(
         self, layout: Layout, config: GridConfig | None = None, n_envs: int = 1, autoreset: bool = False
@@ -180,6 +160,10 @@ class GridCore(TaskLifecycle):
         self.occupant = np.full(n_envs * layout.n_cells, -1, dtype=np.int64)
         self._claim = np.zeros(n_envs * layout.n_cells, dtype=np.int64)  # scratch for _resolve
         self._agent_row = np.arange(n)[None, :]
+        self.ready = np.ones(shape, dtype=bool)
+        """``[E, N]`` AGVs whose entry of the next actions :meth:`step` uses: all, on the grid."""
+        self.last_events: StepEvents | None = None
+        """The latest step's events (None after a reset, before the first step)."""
         self._acting: np.ndarray | None = None
         """``[E, N]`` the AGVs that take part in this step, or None (every AGV, as on the grid).
         Worlds whose AGVs move out of step (asynchronous physics) set it before stepping: the
@@ -255,6 +239,7 @@ class GridCore(TaskLifecycle):
             self._assign(drawn)
             if replicate and k > 1:
                 self._replicate(idx)
+        self.last_events = None
         return self._observe()
 
     def _replicate(self, envs: np.ndarray) -> None:
@@ -287,6 +272,7 @@ class GridCore(TaskLifecycle):
         if _any(frozen):
             a = np.where(frozen, _WAIT, a)
         on_duty = self.phase != IDLE  # failed and finished AGVs are always IDLE
+        done_before = self.done.copy()
         pos, target = self.pos, self.target
         waited = a == _WAIT
         new_pos, moved, static_hit, refused_by_agv = self._move(a, waited)
@@ -304,6 +290,7 @@ class GridCore(TaskLifecycle):
             reached &= ~self.io_wait
             self.io_wait_steps += self.io_wait if acting is None else self.io_wait & acting
         waits, refused, hits = waited & on_duty, refused_by_agv & on_duty, static_hit & on_duty
+        refused_any = refused | hits
         terms = reward_terms(
             cfg.reward,
             on_duty,
@@ -311,7 +298,7 @@ class GridCore(TaskLifecycle):
             self._progress_distance(pos, target),
             self._progress_distance(new_pos, target),
             waits,
-            refused | hits,
+            refused_any,
         )
         self.returns += terms
         self._count(a, moved, waits, refused, hits, on_duty)
@@ -322,9 +309,18 @@ class GridCore(TaskLifecycle):
         self.pos = new_pos
         self._advance_clock()
         parked = arrived & at_park
+        delivered = reached & (self.phase == LEG2)  # what _advance adds to tasks_done
         if _any(reached) or _any(parked):
             self._advance(reached, parked)
         self._assign()
+        events = StepEvents(
+            task_done=delivered,
+            conflict=refused,
+            obstacle_hit=hits,
+            finished=self.done & ~done_before,
+            failed=np.zeros_like(delivered),
+            refused=refused_any,
+        )
 
         agent_done = self.frozen.copy()
         terminated = agent_done.all(axis=1)
@@ -337,9 +333,11 @@ class GridCore(TaskLifecycle):
             self.ended |= ended
             if self.autoreset:
                 self.reset(envs=ended)
+        self.last_events = events
         obs, mask = self._observe()
+        reward, named = total(terms), as_dict(terms)
         return StepResult(
-            obs, mask, total(terms), as_dict(terms), agent_done, terminated, truncated, final_envs, final
+            obs, mask, reward, named, agent_done, terminated, truncated, final_envs, final, events
         )
 
     def _check_actions(self, actions) -> np.ndarray:
@@ -365,6 +363,31 @@ class GridCore(TaskLifecycle):
     def _out_of_steps(self) -> np.ndarray:
         """``[E]`` envs whose episode has used its ``max_steps``."""
         return self.t >= self.config.max_steps
+
+    @property
+    def view(self) -> FleetView:
+        """A read-only window on this world for actors (:class:`~agvsim.worlds.FleetView`)."""
+        return FleetView(self)
+
+    def clock(self) -> np.ndarray:
+        """``[E]`` seconds since each env's episode began: the grid's estimate, steps x ``step_time``."""
+        return self.t.astype(np.float64) * self.step_time
+
+    def poses(self) -> np.ndarray | None:
+        """Continuous poses: none on the grid (physics worlds give ``[E, N, 3]``)."""
+        return None
+
+    def contacts(self) -> np.ndarray | None:
+        """Physics contact ticks of the last step: none on the grid."""
+        return None
+
+    def task_counts(self) -> tuple[np.ndarray, np.ndarray]:
+        """``([E] tasks created this episode, [E] tasks delivered)`` (read-only views)."""
+        return read_only(self.queue.created), read_only(self.queue.done)
+
+    def metrics(self, envs=None) -> dict[str, np.ndarray]:
+        """:meth:`episode_metrics` of the envs ``envs`` (all by default)."""
+        return self.episode_metrics(np.arange(self.n_envs) if envs is None else envs)
 
     def episode_metrics(self, envs) -> dict[str, np.ndarray]:
         """Route metrics and reward terms so far (fleet totals), one entry per env of ``envs``."""
@@ -435,6 +458,9 @@ class GridCore(TaskLifecycle):
         self.failed[env, agv] = True
         self.frozen[env, agv] = True
         self.done[env, agv] = False
+        if self.last_events is not None:  # the step it follows reports it (StepEvents)
+            self.last_events.failed[env, agv] = True
+            self.last_events.finished[env, agv] = False
         self.phase[env, agv] = IDLE
         self.target[env, agv] = self.pos[env, agv]
         self.target_io[env, agv] = -1
@@ -468,6 +494,13 @@ class GridCore(TaskLifecycle):
         }
 
     # ================================================================== internals
+    def _wake(self, env: int) -> None:
+        """Work came (back) into env ``env``: as the lifecycle says, and its AGVs that finished in
+        the latest step are no longer reported finished (StepEvents)."""
+        super()._wake(env)
+        if self.last_events is not None and not self.config.lifelong:
+            self.last_events.finished[env] = False
+
     def _check_env(self, event: str, env) -> None:
         self._check_index(event, None, "env", env, self.n_envs)
 

@@ -63,6 +63,7 @@ from ..grid.lifecycle import IDLE
 from ..layout import Layout
 from ..moves import Move
 from ..typed import check, setting
+from ..worlds import EXECUTIONS
 from .config import PhysicsConfig
 from .driver import TickRun
 from .index import AGV_KIND
@@ -125,6 +126,30 @@ class AsyncConfig:
 
     def __post_init__(self) -> None:
         check(self)
+
+
+SAFETY_OF_EXECUTION = dict(zip(EXECUTIONS, (None, "local", "reservation"), strict=True))
+"""``AsyncConfig.safety`` of each value of the ``physics`` world's ``execution`` parameter
+(:data:`agvsim.worlds.EXECUTIONS`; ``lockstep``: none, the lock-step :class:`PhysicsCore`)."""
+
+
+def physics_world(
+    layout: Layout,
+    config: GridConfig | None = None,
+    physics: PhysicsConfig | None = None,
+    execution: str | AsyncConfig = "lockstep",
+) -> PhysicsCore:
+    """The registered ``physics`` world (:mod:`agvsim.worlds`): lock-step :class:`PhysicsCore`, or
+    :class:`AsyncPhysicsCore` for an asynchronous ``execution`` (a name of
+    :data:`agvsim.worlds.EXECUTIONS`, or an :class:`AsyncConfig`)."""
+    if isinstance(execution, AsyncConfig):
+        return AsyncPhysicsCore(layout, config, physics, execution)
+    if execution not in SAFETY_OF_EXECUTION:
+        raise ValueError(f"execution must be one of {', '.join(EXECUTIONS)}, got {execution!r}")
+    safety = SAFETY_OF_EXECUTION[execution]
+    if safety is None:
+        return PhysicsCore(layout, config, physics)
+    return AsyncPhysicsCore(layout, config, physics, AsyncConfig(safety=safety))
 
 
 class MoveRecord(NamedTuple):

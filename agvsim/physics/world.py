@@ -55,6 +55,9 @@ def _sensor_directions() -> np.ndarray:
 class PhysicsCore(GridCore):
     """One physics warehouse behind the grid world's interface (see the module docstring)."""
 
+    simulated = True
+    """Its clock is MuJoCo's simulated time and its AGVs have poses."""
+
     def __init__(
         self,
         layout: Layout,
@@ -101,6 +104,21 @@ class PhysicsCore(GridCore):
         self.deliveries = []
         self.last_report = None
         return self._observe()
+
+    # ------------------------------------------------------------------ the World protocol
+    def clock(self) -> np.ndarray:
+        """``[1]`` simulated seconds since the episode began (MuJoCo's time, reset with it)."""
+        return np.full(self.n_envs, float(self.data.time))
+
+    def poses(self) -> np.ndarray:
+        """``[1, N, 3]`` x, y (m) and yaw (rad) of every AGV."""
+        xy, yaw = self.driver.poses()
+        return np.concatenate([xy, yaw[:, None]], axis=1)[None]
+
+    def contacts(self) -> np.ndarray | None:
+        """``[1, N, kinds]`` ticks in contact during the last step (None before the first)."""
+        report = self.last_report
+        return None if report is None else report.contact_ticks[None].copy()
 
     # ------------------------------------------------------------------ measured delivery times
     def _start(self, e: np.ndarray, i: np.ndarray, fields) -> None:
