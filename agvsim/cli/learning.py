@@ -34,6 +34,8 @@ TRAIN_HELP = (
 def train(argv: list[str]) -> None:
     """Train the paper's PPO-LSTM (or plain PPO) and write runs/<name>/."""
     from ..rl import TrainConfig, Trainer, load_config
+    from ..rl.config import check_minibatches
+    from ..typed import ConfigError
 
     args = list(argv)
     config = pop_value(args, "--config")
@@ -42,8 +44,43 @@ def train(argv: list[str]) -> None:
     args = [("--grid.n-agvs" + a[len("--n-agvs") :]) if a.split("=")[0] == "--n-agvs" else a for a in args]
     base = load_config(config) if config is not None else TrainConfig()
     cfg = parse(TrainConfig, args, "agvsim train", default=base, description=TRAIN_HELP)
+    if resume and config is None:  # the run's own settings, then the flags given (checked by the trainer)
+        cfg = parse(TrainConfig, args, "agvsim train", default=_run_config(cfg), description=TRAIN_HELP)
+    try:
+        cfg.validate()
+        minibatches = any(a.split("=")[0] == "--ppo.minibatches" for a in args)
+        if minibatches:  # the default adapts to fewer envs; a file's value is checked as it is read
+            check_minibatches(cfg)
+    except ConfigError as err:  # a value given by a flag (a file's are checked as it is read): name the flag
+        raise UsageError(_as_flag(err)) from None
     summary = Trainer(cfg, resume=resume).run(progress=not quiet)
     print_pairs(f"run {summary['name']}", summary, as_json)
+
+
+def _run_config(cfg):
+    """The config a run was started with (its ``config.toml``), as the base of ``--resume``: so
+    ``--name ten --resume`` continues a run started with ``--grid.n-agvs 10`` without repeating
+    it. The paths are taken as written: they were given relative to where the run started."""
+    import tomllib
+
+    from ..rl.config import TrainConfig, from_dict
+
+    path = Path(cfg.runs_dir) / cfg.name / "config.toml"
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        return cfg  # no run there: the trainer says so, naming its checkpoint
+    except (OSError, ValueError) as err:
+        raise UsageError(f"{path}: cannot read the run's config: {err}") from None
+    return from_dict(TrainConfig, data, str(path))
+
+
+def _as_flag(err) -> str:
+    """A config error on a field as the flag that set it: ``--seed -1: expected ...``."""
+    if err.field is None or err.where is not None:
+        return str(err)
+    flag = "--" + ".".join(part.replace("_", "-") for part in err.field.split("."))
+    return f"{flag}{err.message.replace(' = ', ' ', 1)}"
 
 
 def evaluate(
@@ -58,6 +95,7 @@ def evaluate(
     lifelong: Switch = False,
     world: WorldName = "grid",
     save_trace: Path | None = None,
+    shield: str | None = None,
     json: bool = False,
 ) -> None:
     """Evaluate a checkpoint (greedy and sampled) or a policy on seeded task sets: route metrics.
@@ -76,6 +114,8 @@ def evaluate(
         lifelong: AGVs keep taking new tasks (with --policy; a checkpoint brings its own mode).
         world: A registered world (agvsim.worlds): grid, async-grid (random move durations: AGVs out of step) or physics (MuJoCo; slower).
         save_trace: Also save episode 0 (greedy with --checkpoint) to this .npz file, for render --trace.
+        shield: pibt: both modes behind a collision shield (agvsim.execution.shield): PIBT with
+            priority inheritance over each AGV's move probabilities; no conflicts.
         json: Print the means per mode and every episode's metrics as JSON instead of a table.
     """
     from ..metrics import ROUTE_METRICS, format_metric
@@ -95,14 +135,22 @@ def evaluate(
         lifelong=lifelong, world=world, seed=seed,
     )  # fmt: skip
     actor, lay, grid = spec.actor, spec.layout, spec.config
+    wrap = None
+    if shield is not None:  # refused here for an unknown name or a --policy
+        from ..execution.shield import with_shield
+
+        wrap = lambda act: with_shield(act, shield, world)  # noqa: E731
+        actor = wrap(actor)
     if checkpoint is not None:
-        cfg, net = actor.cfg, actor.net  # the checkpoint, loaded once by the run spec
+        cfg, net = spec.actor.cfg, spec.actor.net  # the checkpoint, loaded once by the run spec
         task_seed = (cfg.seed if cfg.world_seed is None else cfg.world_seed) if fixed else None
         runs = evaluate_policy(
-            cfg, net, episodes=episodes, seed=seed, task_seed=task_seed, layout=lay, world=world
+            cfg, net, episodes=episodes, seed=seed, task_seed=task_seed, layout=lay, world=world, wrap=wrap
         )
         about = {"checkpoint": str(checkpoint), "method": cfg.method, "n_agvs": cfg.grid.n_agvs}
+        about |= {"shield": shield} if shield is not None else {}
         title = f"{checkpoint}: {cfg.method}, {cfg.grid.n_agvs} AGVs"
+        title += "" if shield is None else f", shield {shield}"
     else:
         task_seed = seed if fixed else None
         runs = {name: evaluate_actor(actor, lay, grid, episodes, seed, task_seed, world)}

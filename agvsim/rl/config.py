@@ -7,6 +7,7 @@ be told apart from another and resumed with exactly its own settings.
 from __future__ import annotations
 
 import dataclasses
+import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -14,7 +15,7 @@ from typing import Literal
 
 from ..grid import GridConfig
 from ..grid.asynchronous import AsyncGridConfig
-from ..typed import FOLDER_NAME, ConfigError, check, is_folder_name, non_empty, read, setting
+from ..typed import FOLDER_NAME, ConfigError, check, is_folder_name, non_empty, read, setting, show
 from ..worlds import WorldName
 
 
@@ -138,6 +139,54 @@ class TrainConfig:
         (and the file name in the message) from :func:`load_config`.
         """
         check(self)
+        check_rewards(self)
+
+
+REWARD_LIMIT = 1e6
+"""Largest reward scale (in size) a run may use: beyond it the returns overflow float32 and the
+gradients turn non-finite long after the run started."""
+
+
+def check_rewards(cfg: TrainConfig, where: str | None = None) -> None:
+    """Refuse a non-finite or absurd reward scale (``grid.reward.*``) in one line naming the field."""
+    reward = cfg.grid.reward
+    for f in dataclasses.fields(reward):
+        value = getattr(reward, f.name)
+        if not math.isfinite(value) or abs(value) > REWARD_LIMIT:
+            expected = f": expected a finite reward scale of at most {REWARD_LIMIT:g} in size"
+            raise ConfigError(f" = {show(value)}{expected}", field=f"grid.reward.{f.name}", where=where)
+
+
+def check_minibatches(cfg: TrainConfig, where: str | None = None) -> None:
+    """Refuse ``ppo.minibatches`` above ``n_envs``, for a value the user set: each minibatch is a
+    group of whole episodes, so there can be no more of them than envs (the default of 8 adapts
+    to fewer envs by itself, so this is checked only where a file or a flag gives the field)."""
+    if cfg.ppo.minibatches > cfg.n_envs:
+        raise ConfigError(
+            f" = {cfg.ppo.minibatches}: expected at most n_envs ({cfg.n_envs}): each minibatch is a "
+            "group of whole episodes",
+            field="ppo.minibatches",
+            where=where,
+        )
+
+
+def resolve_paths(cfg: TrainConfig, folder: str | Path) -> TrainConfig:
+    """``cfg`` with the file paths a config file gives (``init``, a layout file, ``grid.tasks.csv``) read against
+    ``folder``, the config file's own, as a file names its neighbours; absolute paths and preset
+    names stay as they are."""
+
+    def near(value: str) -> str:
+        return value if Path(value).is_absolute() else str(Path(folder) / value)
+
+    changes = {}
+    if cfg.init is not None:
+        changes["init"] = near(cfg.init)
+    if Path(cfg.layout).suffix:  # a layout file (.toml, .json, .map); a bare name is a preset
+        changes["layout"] = near(cfg.layout)
+    tasks = cfg.grid.tasks
+    if tasks.csv is not None:
+        changes["grid"] = dataclasses.replace(cfg.grid, tasks=dataclasses.replace(tasks, csv=near(tasks.csv)))
+    return dataclasses.replace(cfg, **changes)
 
 
 def from_dict(cls, data: dict, where: str):
@@ -157,7 +206,9 @@ def load_config(path: str | Path) -> TrainConfig:
     """A ``TrainConfig`` from a TOML file (tables ``[grid]``, ``[grid.reward]``, ``[ppo]``...).
 
     Every field is checked for type and range as it is read; an error is one :class:`ConfigError`
-    line such as ``x.toml: field 'grid.lifelong' = "false": expected true or false``.
+    line such as ``x.toml: field 'grid.lifelong' = "false": expected true or false``. File paths
+    in it (``init``, a layout file, a task CSV) are read against the file's folder
+    (:func:`resolve_paths`).
     """
     path = Path(path)
     try:
@@ -170,4 +221,8 @@ def load_config(path: str | Path) -> TrainConfig:
         raise ConfigError(f"{path}: invalid TOML: {err}") from None
     except RecursionError:
         raise ConfigError(f"{path}: invalid TOML: nested too deeply") from None
-    return from_dict(TrainConfig, data, str(path))
+    cfg = from_dict(TrainConfig, data, str(path))
+    check_rewards(cfg, str(path))
+    if "minibatches" in data.get("ppo", {}):
+        check_minibatches(cfg, str(path))
+    return resolve_paths(cfg, path.parent)

@@ -23,10 +23,12 @@ are recorded.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import functools
 import io
 import json
+import signal
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -110,11 +112,22 @@ class Trainer:
         if resume and not self.run_dir.is_dir():
             raise CheckpointError(f"{checkpoint}: checkpoint not found, so there is no run to resume")
         fresh = None if resume else resolve_layout(cfg.layout)  # a bad layout fails before any write
-        self._lock = RunLock(self.run_dir)
+        self.core = None
+        self.net = build_policy(cfg)
+        try:
+            if fresh is not None:  # every check of a fresh run before its folder exists
+                self.core = build_world(cfg, fresh)  # the fleet fits, the task settings and files are there
+                if cfg.init is not None:
+                    _initialise(self.net, cfg, fresh)
+            self._lock = RunLock(self.run_dir)
+        except BaseException:
+            self._close_world()
+            raise
         try:
             self._setup(checkpoint, fresh)
         except BaseException:
             self._lock.release()
+            self._close_world()
             raise
 
     def _setup(self, checkpoint: Path, fresh: Layout | None) -> None:
@@ -132,13 +145,11 @@ class Trainer:
             )
         else:
             self.layout = fresh
-        self.core = build_world(cfg, self.layout)
+        if self.core is None:
+            self.core = build_world(cfg, self.layout)
         self.world_seed = cfg.seed if cfg.world_seed is None else cfg.world_seed
         self.core.rng = np.random.default_rng(self.world_seed)
         self.window = cfg.window if cfg.method == "lstm" else 1
-        self.net = build_policy(cfg, self.core.spec)
-        if cfg.init is not None and saved is None:
-            _initialise(self.net, cfg, self.layout)
         # foreach: the multi-tensor Adam, the same steps bit for bit as the per-tensor loop (torch's
         # default on CPU) in a fifth of the small tensor operations.
         self.optimizer = torch.optim.Adam(self.net.parameters(), lr=cfg.ppo.lr, eps=1e-5, foreach=True)
@@ -190,30 +201,43 @@ class Trainer:
         """
         self._lock.acquire()  # a no-op unless an earlier run() released it
         try:
-            return self._train(progress, stop_after)
-        finally:
+            summary = self._train(progress, stop_after)
+        except BaseException:  # Ctrl-C, SIGTERM or a crash: the workers go at once, jobs or not
             self._lock.release()
-            self._close_world()
+            self._close_world(wait=False)
+            raise
+        self._lock.release()
+        self._close_world()
+        return summary
 
     def close(self) -> None:
         """Release the run folder without training (``run`` releases it by itself)."""
         self._lock.release()
         self._close_world()
 
-    def _close_world(self) -> None:
-        if isinstance(self.core, PhysicsPool):
-            self.core.close()
+    def _close_world(self, wait: bool = True) -> None:
+        if isinstance(getattr(self, "core", None), PhysicsPool):
+            self.core.close(wait=wait)
 
     def _train(self, progress: bool, stop_after: int | None) -> dict:
         from ..progress import progress as show_progress
 
         self.run_dir.mkdir(parents=True, exist_ok=True)
         write_text_atomic(self.run_dir / "config.toml", tomlio.dumps(to_dict(self.cfg)))
-        writer = _tensorboard(self.run_dir / "tb")
+        # A resumed run drops whatever a killed run logged after its last checkpoint, so no step
+        # shows twice in TensorBoard (the checkpoint's own step was logged before it was saved).
+        writer = _tensorboard(self.run_dir / "tb", purge_step=self.env_steps + 1 if self.env_steps else None)
         label = f"train {self.cfg.name}"
-        with show_progress(self.cfg.episodes, label, "episodes", progress, completed=self.episodes) as bar:
+        with (
+            show_progress(self.cfg.episodes, label, "episodes", progress, completed=self.episodes) as bar,
+            _interrupts_after_iteration() as interrupted,
+        ):
             iterations = 0
             while not self.done and (stop_after is None or iterations < stop_after):
+                if interrupted():  # Ctrl-C: keep everything up to the last whole iteration
+                    self.save()
+                    writer.close()
+                    raise KeyboardInterrupt
                 start, before = time.perf_counter(), self.env_steps
                 stats = self.iterate()
                 self.wall += time.perf_counter() - start
@@ -252,6 +276,7 @@ class Trainer:
         for row in self.rows[-self.cfg.n_envs :]:
             for key in ("reward", "r_d", "r_g", "r_w", "r_t", "r_o", "tasks_done", "conflicts"):
                 writer.add_scalar(f"episode/{key}", row[key], row["env_steps"])
+        writer.flush()  # what a run killed later leaves is what its next resume purges
         write_text_atomic(self.run_dir / "metrics.csv", rows_to_csv(self.rows))
         write_text_atomic(self.run_dir / "progress.json", json.dumps(self.summary(), indent=2) + "\n")
 
@@ -370,13 +395,40 @@ class _NoWriter:
     def add_scalar(self, *args, **kwargs) -> None:
         pass
 
+    def flush(self) -> None:
+        pass
+
     def close(self) -> None:
         pass
 
 
-def _tensorboard(path: Path):
+def _tensorboard(path: Path, purge_step: int | None = None):
     try:
         from torch.utils.tensorboard import SummaryWriter
     except ImportError:  # tensorboard is a dependency; keep training if an install lacks it
         return _NoWriter()
-    return SummaryWriter(log_dir=str(path))
+    return SummaryWriter(log_dir=str(path), purge_step=purge_step)
+
+
+@contextlib.contextmanager
+def _interrupts_after_iteration():
+    """Within: the first Ctrl-C (SIGINT) is noted rather than raised, so the loop ends after the
+    iteration under way and saves a checkpoint a resume continues bit for bit; a second Ctrl-C
+    interrupts at once. Yields a callable that says whether Ctrl-C was pressed. Outside the main
+    thread (where no signal handler can be set) Ctrl-C interrupts as usual."""
+    pressed = []
+
+    def note(signum, frame):
+        if pressed:
+            raise KeyboardInterrupt
+        pressed.append(signum)
+
+    try:
+        previous = signal.signal(signal.SIGINT, note)
+    except ValueError:  # not the main thread
+        yield lambda: False
+        return
+    try:
+        yield lambda: bool(pressed)
+    finally:
+        signal.signal(signal.SIGINT, previous)
