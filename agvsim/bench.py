@@ -194,7 +194,7 @@ def profile_train(
     from unittest import mock
 
     from .rl import Trainer
-    from .rl.train import _tensorboard
+    from .rl.train import tensorboard_writer
 
     parts = _profile_parts()
     spent: dict[tuple[str, str | None], float] = {(p, k): 0.0 for p, k, _, _ in parts}
@@ -212,7 +212,7 @@ def profile_train(
     with tempfile.TemporaryDirectory() as tmp:
         trainer = Trainer(_bench_config("profile", method, n_envs, tmp, torch_threads, n_agvs, epochs))
         trainer.run_dir.mkdir(parents=True, exist_ok=True)
-        writer = _tensorboard(trainer.run_dir / "tb")
+        writer = tensorboard_writer(trainer.run_dir / "tb")
 
         def one_iteration():
             trainer._log(writer, trainer.iterate())

@@ -226,7 +226,9 @@ class Trainer:
         write_text_atomic(self.run_dir / "config.toml", tomlio.dumps(to_dict(self.cfg)))
         # A resumed run drops whatever a killed run logged after its last checkpoint, so no step
         # shows twice in TensorBoard (the checkpoint's own step was logged before it was saved).
-        writer = _tensorboard(self.run_dir / "tb", purge_step=self.env_steps + 1 if self.env_steps else None)
+        writer = tensorboard_writer(
+            self.run_dir / "tb", purge_step=self.env_steps + 1 if self.env_steps else None
+        )
         label = f"train {self.cfg.name}"
         with (
             show_progress(self.cfg.episodes, label, "episodes", progress, completed=self.episodes) as bar,
@@ -402,7 +404,10 @@ class _NoWriter:
         pass
 
 
-def _tensorboard(path: Path, purge_step: int | None = None):
+def tensorboard_writer(path: Path, purge_step: int | None = None):
+    """A TensorBoard writer logging to ``path`` (``purge_step``: drop what a killed run logged at or
+    after it), or one that writes nothing when tensorboard is not installed. Public because
+    ``agvsim bench train --profile`` logs through the same writer as training."""
     try:
         from torch.utils.tensorboard import SummaryWriter
     except ImportError:  # tensorboard is a dependency; keep training if an install lacks it
