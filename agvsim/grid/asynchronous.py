@@ -178,17 +178,23 @@ class AsyncGridCore(GridCore):
         turns = _QUARTER_TURNS[self.last_dir * len(Move) + a]
         ticks[drives] = self.timing.straight_steps + self.timing.turn_steps * turns[drives]
         if self.timing.jitter > 0:
-            ticks += drives * self._extra_ticks()
+            ticks += drives * self._extra_ticks(drives.any(axis=1))
         self._chosen[start], self._dest[start] = a[start], np.where(drives, dest, self.pos)[start]
         self._static_hit[start], self._refused[start] = static_hit[start], refused[start]
         self.ends_at[start] = (self.t[:, None] + ticks)[start]
         self._active |= start
         self.decisions += start & ~self.frozen
 
-    def _extra_ticks(self) -> np.ndarray:
-        """``[E, N]`` geometric extra ticks (failures before the first success), per env generator."""
+    def _extra_ticks(self, envs: np.ndarray) -> np.ndarray:
+        """``[E, N]`` geometric extra ticks (failures before the first success) for the ``envs``
+        where a move starts, each drawn from that env's generator only (0 elsewhere): an env's
+        durations must not depend on what the other envs of its batch do (the seed rule)."""
         p = 1.0 - self.timing.jitter
-        return np.stack([g.geometric(p, self.n_agvs) - 1 for g in self.timing_rng.generators])
+        extra = np.zeros((self.n_envs, self.n_agvs), dtype=np.int64)
+        generators = self.timing_rng.generators
+        for e in np.flatnonzero(envs).tolist():
+            extra[e] = generators[e].geometric(p, self.n_agvs) - 1
+        return extra
 
     def _out_of_decisions(self) -> np.ndarray:
         return out_of_decisions(self.decisions, self._active, self.config.max_steps)

@@ -117,20 +117,7 @@ def test_every_world_keeps_the_contract(name, parameters):
     assert all(np.shape(v) == (world.n_envs,) for v in metrics.values())
 
 
-def _seed_rule_cases():
-    for case in _cases():
-        if case.values[0] == "async-grid":
-            reason = (
-                "known bug, kept for bit-identity: AsyncGridCore._extra_ticks draws from every env's "
-                "generator whenever any env starts a move, so an env's durations depend on its batch"
-            )
-            case = pytest.param(
-                *case.values, marks=[*case.marks, pytest.mark.xfail(strict=True, reason=reason)], id=case.id
-            )
-        yield case
-
-
-@pytest.mark.parametrize(("name", "parameters"), list(_seed_rule_cases()))
+@pytest.mark.parametrize(("name", "parameters"), list(_cases()))
 def test_episode_k_is_the_same_alone_or_in_a_batch(name, parameters):
     _, batch = _play(name, parameters, episodes=3, seed=5)
     for k in range(3):
