@@ -137,7 +137,7 @@ def rung_job(job: dict) -> dict:
     act, layout, config = resolve_actor(
         job["policy"], job["checkpoint"], resolve_layout(job["layout"]), config
     )
-    act = with_backoff(act, job.get("backoff"))
+    act = with_backoff(shielded(act, job.get("shield"), job["rung"]), job.get("backoff"))
     first = job.get("first", 0)
     world = build_world(job["rung"], layout, config, job["episodes"], job["seed"])
     timeline = Timeline()
@@ -176,6 +176,16 @@ def with_backoff(actor, patience: int | None):
     from .backoff import BackOff
 
     return BackOff(actor, patience)
+
+
+def shielded(actor, shield: str | None, rung: str):
+    """``actor`` behind collision shield ``shield`` (:mod:`agvsim.execution.shield`) in ``rung``'s
+    world, or as it is when ``shield`` is None."""
+    if shield is None:
+        return actor
+    from .execution.shield import with_shield
+
+    return with_shield(actor, shield, LADDER[rung][0])
 
 
 _SLOWEST_FIRST = (*RUNGS[:0:-1], "grid")
@@ -336,6 +346,8 @@ class ValidateConfig:
     video_rung: str = "async-reserve"
     backoff: int | None = setting(None, ge=1)
     """Wrap the actor in random back-off after this many waits (:mod:`agvsim.backoff`), every rung."""
+    shield: str | None = None
+    """Put a learned actor behind this collision shield (``pibt``, :mod:`agvsim.execution.shield`), every rung."""
     thresholds: Thresholds = field(default_factory=Thresholds)
 
     def __post_init__(self):
@@ -362,6 +374,10 @@ def run_validation(cfg: ValidateConfig) -> dict:
         None if cfg.checkpoint else cfg.layout,
         None if cfg.checkpoint else GridConfig(n_agvs=cfg.n_agvs),
     )
+    if cfg.shield is not None:  # an unknown shield, a --policy or back-off beside it: refused here
+        if cfg.backoff is not None:
+            raise ValueError("--shield with --backoff: choose one (back-off's random moves undo the shield)")
+        shielded(actor, cfg.shield, "grid")
     common = {
         "policy": cfg.policy,
         "checkpoint": cfg.checkpoint,
@@ -371,6 +387,7 @@ def run_validation(cfg: ValidateConfig) -> dict:
         "seed": cfg.seed,
         "scenario": cfg.scenario,
         "backoff": cfg.backoff,
+        "shield": cfg.shield,
     }
     jobs = plan_jobs(common, rungs, chunk_size(cfg.episodes, cfg.workers, cfg.chunk))
     results = merge_chunks(make_executor("local", cfg.workers).map(rung_job, jobs), rungs)
@@ -379,7 +396,8 @@ def run_validation(cfg: ValidateConfig) -> dict:
     verdicts = {rung: verdict(s, grid, cfg.thresholds) for rung, s in summaries.items() if rung != "grid"}
     report = {
         "actor": (cfg.checkpoint or cfg.policy)
-        + ("" if cfg.backoff is None else f" with random back-off after {cfg.backoff} waits"),
+        + ("" if cfg.backoff is None else f" with random back-off after {cfg.backoff} waits")
+        + ("" if cfg.shield is None else f" behind the {cfg.shield} collision shield"),
         "layout": layout.name,
         "n_agvs": config.n_agvs,
         "episodes": cfg.episodes,
@@ -443,7 +461,7 @@ def film(cfg: ValidateConfig, layout, config: GridConfig, rung: str, path: Path,
         speed=8.0,
         progress=False,
         world=world,
-        actor=with_backoff(actor, cfg.backoff),
+        actor=with_backoff(shielded(actor, cfg.shield, rung), cfg.backoff),
     )
     return {"rung": rung, "path": path.name, "frames": done["frames"], "sim_time": done["sim_time"]}
 

@@ -22,6 +22,7 @@ def validate(
     workers: int = 2,
     chunk: int | None = None,
     backoff: int | None = None,
+    shield: str | None = None,
     video: bool = True,
     max_agv_contacts: float = 0.0,
     max_shelf_contacts: float = 0.0,
@@ -52,6 +53,8 @@ def validate(
         chunk: Episodes per job of a physics rung (default: episodes / (2 x workers), rounded up).
         backoff: Wrap the actor in random back-off: an AGV on duty that chose WAIT at this many
             decisions in a row while it could move takes a random allowed move (every rung).
+        shield: pibt: a checkpoint's moves behind a collision shield (agvsim.execution.shield),
+            every rung; not with --backoff.
         video: Also film one episode of the highest asynchronous rung, grid cells beside physics.
         max_agv_contacts: Most AGV-AGV contact ticks per episode for a rung to transfer.
         max_shelf_contacts: Most AGV-shelf contact ticks per episode for a rung to transfer.
@@ -83,6 +86,7 @@ def validate(
         workers=workers,
         chunk=chunk,
         backoff=backoff,
+        shield=shield,
         video=video,
         thresholds=Thresholds(max_agv_contacts, max_shelf_contacts, max_deadlocks, completion_points),
     )

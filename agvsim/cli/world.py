@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 from pathlib import Path
-from ..worlds import WorldName
 
 from ..layout import resolve_layout, save_layout
 from ..metrics import ROLLOUT_METRICS, format_metric, label
 from ..reward import TERMS
+from ..worlds import WorldName
 from .args import LAYOUT, MAX_STEPS, N_AGVS, Switch, one_actor, positive
 from .output import console, print_bench, print_json, table
 
@@ -74,6 +74,7 @@ def rollout(
     world: WorldName = "grid",
     max_steps: int = MAX_STEPS,
     lifelong: Switch = False,
+    shield: str | None = None,
     json: bool = False,
 ) -> None:
     """Run seeded episodes of an actor (a policy name or a checkpoint) and print their route metrics.
@@ -90,6 +91,8 @@ def rollout(
         world: A registered world (agvsim.worlds): grid, async-grid (AGVs out of step) or physics (MuJoCo; slower).
         max_steps: Steps per episode (the paper: 50; a checkpoint brings its own).
         lifelong: AGVs keep taking new tasks (a checkpoint brings its own mode).
+        shield: pibt: a collision shield over the checkpoint's moves (agvsim.execution.shield):
+            PIBT with priority inheritance over each AGV's move probabilities; no conflicts.
         json: Print every episode's metrics and their mean as JSON instead of a table.
     """
     from ..rollout import play
@@ -101,10 +104,17 @@ def rollout(
         policy=name, checkpoint=checkpoint, layout=layout, n_agvs=n_agvs, max_steps=max_steps,
         lifelong=lifelong, world=world, seed=seed,
     )  # fmt: skip
+    if shield is not None:
+        from dataclasses import replace
+
+        from ..execution.shield import with_shield
+
+        spec = replace(spec, actor=with_shield(spec.actor, shield, world))
     actor, lay, cfg = spec.actor, spec.layout, spec.config
     results = play(spec, episodes)
     if json:
         about = {"layout": lay.name, "policy": actor.name, "checkpoint": checkpoint, "world": world}
+        about |= {"shield": shield} if shield is not None else {}
         about |= {"n_agvs": cfg.n_agvs, "seed": seed, "max_steps": cfg.max_steps, "lifelong": cfg.lifelong}
         stats = summarise(results)
         print_json({**about, "mean": {k: v[0] for k, v in stats.items()}, "episodes": results})

@@ -40,6 +40,7 @@ def pibt_step(
     rotation: Sequence[int] | None = None,
     fixed: dict[int, int] | None = None,
     swap: bool = True,
+    orders: Sequence[Sequence[int]] | None = None,
 ) -> list[int] | None:
     """Next cell of every agent after one PIBT step.
 
@@ -53,6 +54,11 @@ def pibt_step(
         fixed: agent -> next cell decided beforehand (LaCAM's constraints; each must be a
             successor of the agent's cell).
         swap: use the swap operation (see :class:`_Swap`) so agents can pass in one-lane aisles.
+        orders: per agent, its candidate cells in order of preference (distinct successors of
+            its cell), tried instead of the cells nearest its goal first; ``rotation`` is then
+            unused. What a collision shield gives (:mod:`agvsim.execution.shield`): a learned
+            policy's preferences, resolved by priority inheritance. An agent that cannot take
+            any of them stays.
 
     Returns:
         The next cells, or ``None`` when ``fixed`` leaves no conflict-free step (without
@@ -60,7 +66,7 @@ def pibt_step(
     """
     n = len(cells)
     succ = graph.succ
-    fields = [graph.dist(g) for g in goals]
+    fields = [graph.dist(g) for g in goals] if swap or orders is None else None  # orders need none
     occupied = {c: i for i, c in enumerate(cells)}  # who stands on each cell now
     claimed: dict[int, int] = {}  # who goes to each cell next
     nxt = [-1] * n
@@ -73,7 +79,7 @@ def pibt_step(
     helper = _Swap(succ, fields, cells, goals, occupied, nxt) if swap else None
 
     def frame(i: int) -> list:
-        cands = _candidates(succ, fields, cells, rotation, i)
+        cands = _candidates(succ, fields, cells, rotation, i) if orders is None else list(orders[i])
         puller = helper.partner(i, cands) if helper is not None else -1
         if puller >= 0:
             cands.reverse()  # step back from the goal and pull the partner along (see _Swap)
@@ -221,12 +227,22 @@ class PIBT:
         self.base = (self.rng.permutation(n_agents) / max(n_agents, 1)).tolist()
         self.priority = list(self.base)
 
-    def step(self, cells: Sequence[int], goals: Sequence[int]) -> list[int]:
-        """Next cells for ``cells`` heading to ``goals``; then priorities rise or reset."""
+    def step(
+        self,
+        cells: Sequence[int],
+        goals: Sequence[int],
+        orders: Sequence[Sequence[int]] | None = None,
+        fixed: dict[int, int] | None = None,
+    ) -> list[int]:
+        """Next cells for ``cells`` heading to ``goals``; then priorities rise or reset.
+
+        ``orders`` (per agent, its candidate cells by preference; no tie-breaking is drawn then)
+        and ``fixed`` (agents held where they stand) as in :func:`pibt_step`.
+        """
         cells, goals = as_cells(cells), as_cells(goals)
-        rotation = self.rng.integers(0, 5, self.n_agents).tolist()
-        nxt = pibt_step(self.graph, cells, goals, self.priority, rotation, swap=self.swap)
-        assert nxt is not None  # only constraints (``fixed``) can make a step fail
+        rotation = self.rng.integers(0, 5, self.n_agents).tolist() if orders is None else None
+        nxt = pibt_step(self.graph, cells, goals, self.priority, rotation, fixed, self.swap, orders)
+        assert nxt is not None  # only constraints that clash (``fixed``) can make a step fail
         priority, base = self.priority, self.base
         for i in range(self.n_agents):
             priority[i] = base[i] if nxt[i] == goals[i] else priority[i] + 1.0

@@ -62,6 +62,20 @@ class CheckpointActor:
         self._started = False
 
     def act(self, obs: np.ndarray, mask: np.ndarray, view) -> np.ndarray:
+        self._observe(obs, view)
+        _, actions, _, _ = self._step(mask, self._draw, self.greedy)
+        return actions
+
+    def probabilities(self, obs: np.ndarray, mask: np.ndarray, view) -> np.ndarray:
+        """``[n_envs, n_agvs, 5]`` move probabilities (masked moves 0), in place of :meth:`act`
+        for one step (it takes the observation as ``act`` would): what a collision shield
+        (:mod:`agvsim.execution.shield`) orders each AGV's candidate moves by."""
+        self._observe(obs, view)
+        _, logits, _ = self._step.forward(mask)
+        return torch.softmax(logits, dim=-1).numpy()
+
+    def _observe(self, obs: np.ndarray, view) -> None:
+        """The step's observations into the window (the first of an episode fills it)."""
         if self._started:
             ready = None if view is None else view.ready
             # In asynchronous physics only the AGVs about to move have a new observation.
@@ -69,8 +83,6 @@ class CheckpointActor:
         else:
             self._step.start(obs)
             self._started = True
-        _, actions, _, _ = self._step(mask, self._draw, self.greedy)
-        return actions
 
 
 def load_checkpoint_actor(checkpoint: str | Path, greedy: bool = True) -> Resolved:

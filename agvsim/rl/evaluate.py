@@ -59,19 +59,22 @@ def evaluate_policy(
     layout: Layout | None = None,
     modes: tuple[str, ...] = MODES,
     world: World = "grid",
+    wrap=None,
 ) -> dict:
     """Greedy and sampled episodes; returns ``{"greedy": [...], "sampled": [...]}`` of metric dicts.
 
     ``task_seed`` evaluates on one fixed task set (as a run with ``fixed_tasks`` trained on);
     otherwise episode ``k`` is episode ``k`` of ``seed``. ``success`` is 1 when every task was
     delivered within the episode. ``layout`` is the warehouse (a checkpoint's embedded one, from
-    :func:`load_trained`); without it, ``cfg.layout`` is resolved.
+    :func:`load_trained`); without it, ``cfg.layout`` is resolved. ``wrap`` (actor -> actor), if
+    given, wraps each mode's actor (a collision shield, :func:`agvsim.execution.shield.with_shield`).
     """
     torch.set_num_threads(cfg.torch_threads)
     layout = resolve_layout(cfg.layout) if layout is None else layout
+    wrap = wrap or (lambda actor: actor)
     return {
         mode: evaluate_actor(
-            CheckpointActor(cfg, net, layout, greedy=mode == "greedy"),
+            wrap(CheckpointActor(cfg, net, layout, greedy=mode == "greedy")),
             layout,
             cfg.grid,
             episodes,

@@ -101,6 +101,14 @@ class PolicyStep:
         self.window.push(obs, agents)
 
     @torch.no_grad()
+    def forward(self, mask: np.ndarray) -> tuple[np.ndarray, torch.Tensor, torch.Tensor]:
+        """``(window, masked logits [E, N, 5], value)`` of the current window: the one forward pass
+        of acting, shared by :meth:`__call__` and a collision shield's move preferences."""
+        w = self.window.current()
+        logits, value = self.net(torch.from_numpy(w), torch.from_numpy(mask))
+        return w, logits, value
+
+    @torch.no_grad()
     def __call__(
         self, mask: np.ndarray, rng=None, greedy: bool = False
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -109,8 +117,7 @@ class PolicyStep:
         ``rng`` (a generator, or :class:`agvsim.seeding.RowGenerators` for one per env) draws
         the sampled moves.
         """
-        w = self.window.current()
-        logits, value = self.net(torch.from_numpy(w), torch.from_numpy(mask))
+        w, logits, value = self.forward(mask)
         if greedy:
             actions = logits.argmax(dim=-1).numpy()
             logp = np.zeros(actions.shape, dtype=np.float32)

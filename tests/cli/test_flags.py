@@ -31,6 +31,7 @@ HONOURED = {
         "policy": "refused beside --checkpoint",
         "checkpoint": "the actor",
         "world": "where the episodes run",
+        "shield": "the actor behind a collision shield",
         "json": "the output format",
     },
     "evaluate": {
@@ -41,6 +42,7 @@ HONOURED = {
         "fixed": "the run's own task set",
         "world": "where the episodes run",
         "save_trace": "episode 0 saved",
+        "shield": "the actor behind a collision shield",
         "json": "the output format",
     },
     "validate": {
@@ -55,6 +57,7 @@ HONOURED = {
         "workers": "processes",
         "chunk": "episodes per job",
         "backoff": "the actor wrapped in back-off",
+        "shield": "the actor behind a collision shield",
         "video": "the film",
         "max_agv_contacts": "a verdict threshold",
         "max_shelf_contacts": "a verdict threshold",
