@@ -122,6 +122,7 @@ class Sets(Hook):
             self.sets[k] = task_set(world, env)
 
 
+@pytest.mark.slow
 def test_grid_and_physics_play_the_same_episodes():
     cfg = GridConfig(n_agvs=3, max_steps=4)
     actor = make_actor("shortest-path", SMALL, cfg)

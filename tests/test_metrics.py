@@ -42,5 +42,7 @@ def make_world_episode():
     config = GridConfig(n_agvs=3, max_steps=60, lifelong=True)  # more tasks than AGVs
     world = GridCore(layout, config)
     hook = Counters()
-    metrics = run_episodes(world, make_actor("shortest-path", layout, config), 1, seed=2, hooks=[hook]).metrics[0]
+    metrics = run_episodes(
+        world, make_actor("shortest-path", layout, config), 1, seed=2, hooks=[hook]
+    ).metrics[0]
     return metrics, hook.counters

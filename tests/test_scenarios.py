@@ -30,6 +30,7 @@ def test_the_four_scenarios_ship():
     assert {p.stem for p in SHIPPED} >= {"agv-failure", "task-burst", "output-closure", "combined"}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.stem)
 @pytest.mark.parametrize("world", ["grid", "physics"])
 def test_each_shipped_scenario_runs_every_event_and_loses_no_task(path, world):
@@ -96,6 +97,7 @@ def test_a_rung_that_completes_nothing_or_never_recovers_does_not_transfer():
     assert not transfers and "1 disruptions never recovered from" in why
 
 
+@pytest.mark.slow
 def test_a_scenario_replayed_twice_gives_identical_bytes_in_both_worlds():
     combined = SHIPPED[[p.stem for p in SHIPPED].index("combined")]
     for world in ("grid", "physics"):

@@ -22,6 +22,7 @@ def report(tmp_path_factory):
     return run_validation(ValidateConfig(**SMALL, rungs=("lockstep",), out_dir=str(out)))
 
 
+@pytest.mark.slow
 def test_every_report_field_is_present_for_a_scripted_policy(report):
     assert list(report["rungs"]) == ["grid", "lockstep"]
     for rung in report["rungs"].values():
@@ -67,6 +68,7 @@ def test_throughput_is_tasks_per_hour_of_simulated_time(report):
     assert all(e["episode_s"] == pytest.approx(e["steps"] * step_time) for e in grid)
 
 
+@pytest.mark.slow
 def test_same_seed_gives_the_same_report(report, tmp_path):
     again = run_validation(ValidateConfig(**SMALL, rungs=("lockstep",), out_dir=str(tmp_path)))
     from pathlib import Path
@@ -96,6 +98,7 @@ def test_verdicts_follow_the_thresholds():
     assert verdict(edge, {"completion": 92.00000000000001}, Thresholds())[0]  # a mean of 10 episodes
 
 
+@pytest.mark.slow
 def test_a_scenario_is_replayed_in_every_rung(tmp_path):
     rep = run_validation(
         ValidateConfig(
@@ -173,6 +176,7 @@ def test_each_rung_builds_the_world_it_names():
         build_world("warp", layout, config, 1, seed=0)
 
 
+@pytest.mark.slow
 def test_asynchronous_rungs_report_their_own_figures(tmp_path):
     rep = run_validation(
         ValidateConfig(
@@ -195,6 +199,7 @@ def test_the_command_needs_an_actor(capsys):
     assert "validate needs --checkpoint F" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_chunked_episodes_give_the_unchunked_report_byte_for_byte(tmp_path):
     """Episode k is episode k of the seed in whichever job plays it: chunks of one episode (the
     noise rung's fidelity reseeded per episode) merge back into the very report that one job
@@ -232,6 +237,7 @@ def test_chunked_episodes_give_the_unchunked_report_byte_for_byte(tmp_path):
     ]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("world", ["grid", "async"])
 def test_run_episodes_from_a_first_episode_replays_the_tail_of_a_full_run(world):
     """Episode 1 played on its own is episode 1 of the full run: the same

@@ -52,6 +52,7 @@ def test_rollout_and_bench_grid(capsys):
     }
 
 
+@pytest.mark.slow
 def test_train_evaluate_and_bench_train(capsys, tmp_path):
     config = tmp_path / "c.toml"
     config.write_text(
@@ -97,6 +98,7 @@ def test_train_names_a_bad_config_field(capsys, tmp_path):
     assert "unknown field" in err and "n_agv'" in err
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("executor", ["local", "ray"])
 def test_experiment_paper_on_tiny_settings(capsys, tmp_path, executor):
     pytest.importorskip("ray") if executor == "ray" else None
@@ -136,6 +138,7 @@ def test_bench_physics(capsys):
     assert row["n_agvs"] == 2 and row["bare_rtf"] > 0 and row["controller_rtf"] > 0
 
 
+@pytest.mark.slow
 def test_render_grid_and_physics_and_bench_render(capsys, tmp_path, grid_render_argv):
     from agvsim.render import read_video
 

@@ -91,6 +91,7 @@ def test_layout_takes_layout_for_presets_and_files(capsys, tmp_path):
     assert data["summary"]["shelves"] > 0 and data["rows"][0] == "O.......O"
 
 
+@pytest.mark.slow
 def test_train_takes_n_agvs_json_config_resume_and_quiet(capsys, tmp_path):
     config = tiny_run(tmp_path)
     base = ["train", "--config", str(config), "--runs-dir", str(tmp_path), "--quiet"]
@@ -106,6 +107,7 @@ def test_train_takes_n_agvs_json_config_resume_and_quiet(capsys, tmp_path):
     assert data["n_agvs"] == 3 and len(data["runs"]["greedy"]) == 2 and "path_length" in data["sampled"]
 
 
+@pytest.mark.slow
 def test_every_result_printing_command_has_json(capsys, tmp_path, grid_render_argv):
     data = run_json(capsys, "rollout", "--layout", "small", "--episodes", "3", "--max-steps", "5")
     assert len(data["episodes"]) == 3 and set(data["mean"]) >= {"reward", "path_length"}
@@ -120,6 +122,7 @@ def test_every_result_printing_command_has_json(capsys, tmp_path, grid_render_ar
     assert "NaN" not in json.dumps(data)  # strict JSON: NaN becomes null
 
 
+@pytest.mark.slow
 def test_experiment_json_and_progress_lines(capsys, tmp_path):
     argv = ["experiment", "paper", "--layout", "small", "--n-agvs", "2", "--methods", "mlp", "--groups", "1"]
     argv += ["--seeds", "1", "--episodes", "2", "--n-envs", "2", "--eval-episodes", "1", "--workers", "1"]
@@ -167,6 +170,7 @@ def test_few_episodes_still_show_one_column_each(capsys):
     assert all(f"ep {e}" in out for e in range(3)) and "…" not in out
 
 
+@pytest.mark.slow
 def test_closed_pipe_ends_quietly(tmp_path):
     err = tmp_path / "err.txt"
     cmd = f"'{sys.executable}' -m agvsim.cli rollout --layout small --episodes 600 --max-steps 3 --json"
@@ -289,6 +293,7 @@ def test_grid_render_honours_tasks_and_video_seconds(capsys, tmp_path, grid_rend
     assert data["frames"] == 6 and read_video(out)[0] == 6
 
 
+@pytest.mark.slow
 def test_physics_render_honours_video_seconds(capsys, tmp_path):
     from agvsim.render import RenderUnavailable, check_egl, read_video
 

@@ -601,6 +601,7 @@ def run_storm(core: GridCore, world: dict, rng: np.random.Generator) -> None:
         mask = res.mask
 
 
+@pytest.mark.slow
 @settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(storms())
 def test_event_storms_in_the_grid_world(world):

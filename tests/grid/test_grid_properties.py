@@ -12,6 +12,7 @@ from __future__ import annotations
 import functools
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -205,12 +206,14 @@ def run(world: dict, events: bool) -> None:
 COMMON = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 
+@pytest.mark.slow
 @COMMON
 @given(worlds())
 def test_step_invariants(world):
     run(world, events=False)
 
 
+@pytest.mark.slow
 @COMMON
 @given(worlds())
 def test_step_invariants_with_events(world):

@@ -194,6 +194,7 @@ print(json.dumps({"size": size, "rss_mb": resource.getrusage(resource.RUSAGE_SEL
 """
 
 
+@pytest.mark.slow
 def test_a_500_x_500_world_with_1000_agvs_runs_in_bounded_memory():
     """The all-pairs table would be 94 GiB; reset and steps stay far below 2 GB (peak RSS)."""
     out = subprocess.run([sys.executable, "-c", MEMORY_SCRIPT], capture_output=True, text=True, check=True)

@@ -161,6 +161,7 @@ def test_controller_is_vectorised_over_many_agvs(paper):
         ctl.command(np.full(len(cells), Move.NORTH), current_cells=np.zeros(len(cells), dtype=int))
 
 
+@pytest.mark.slow
 def test_benchmark_runs(paper):
     result = benchmark_realtime(2, seconds=2.0, layout=paper)
     assert result.bare_rtf > 1.0 and result.controller_rtf > 1.0 and result.macro_steps_per_s > 0

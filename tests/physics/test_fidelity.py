@@ -29,6 +29,7 @@ def episode(fidelity: FidelityConfig | None, steps: int = 4, seed: int = 3, n_ag
     return res.metrics[0], res.traces[0].poses, core.driver.rangefinders()
 
 
+@pytest.mark.slow
 def test_with_everything_off_an_episode_is_what_it_was_before_the_fidelity_layer():
     # Figures of this exact episode measured on the code before FidelityConfig existed.
     metrics, _, _ = episode(None, steps=30)
@@ -48,6 +49,7 @@ def test_a_zero_fidelity_config_with_another_seed_is_still_the_ideal_model():
     np.testing.assert_array_equal(ranges, zero_ranges)
 
 
+@pytest.mark.slow
 def test_each_rung_changes_the_physics_and_replays_identically_for_the_same_seed():
     _, previous, previous_ranges = episode(None)
     for name, rung in RUNGS.items():

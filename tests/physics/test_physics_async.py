@@ -90,6 +90,7 @@ def test_reservation_lets_only_one_of_two_agvs_into_a_cell():
     assert core.moves[0].agv == 0 and core.moves[0].reached  # AGV 0 went first, AGV 1 waited
 
 
+@pytest.mark.slow
 def test_a_head_on_meeting_in_a_one_wide_corridor_is_a_deadlock():
     core = world(deadlock_s=6.0, give_up_s=0)  # they wait for ever (until their moves time out)
     place(core, [(1, 4), (3, 4)], [-np.pi / 2, np.pi / 2], [(6, 4), (0, 4)])  # facing each other
@@ -99,6 +100,7 @@ def test_a_head_on_meeting_in_a_one_wide_corridor_is_a_deadlock():
     assert m["timeouts"][0] >= 2 and core.data.time >= 6.0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("execution", ["async", "async-reserve"])
 def test_shortest_path_runs_through_the_runner_with_every_metric_and_the_same_bytes_twice(execution):
     cfg = GridConfig(n_agvs=2, max_steps=8)
@@ -115,6 +117,7 @@ def test_shortest_path_runs_through_the_runner_with_every_metric_and_the_same_by
     assert repr(first) == repr(runs[1].metrics[0])
 
 
+@pytest.mark.slow
 def test_lockstep_physics_measures_delivery_time_too():
     cfg = GridConfig(n_agvs=2, max_steps=30)
     core = make_world("physics", SMALL, cfg)

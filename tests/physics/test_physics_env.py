@@ -95,6 +95,7 @@ def test_rangefinders_mark_shelves_beside_the_agv():
     np.testing.assert_array_equal(sensed, [True, True, False, False])
 
 
+@pytest.mark.slow
 def test_parallel_api_and_gymnasium_checker():
     env = parallel_env("small", n_agvs=2, max_steps=8)
     parallel_api_test(env, num_cycles=10)

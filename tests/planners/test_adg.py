@@ -188,6 +188,7 @@ def test_a_delayed_agv_causes_no_conflict_and_no_deadlock(seed):
     assert cost.ratio > plain.ratio  # what the delays cost
 
 
+@pytest.mark.slow
 def test_lock_step_physics_runs_an_adg_plan_without_contacts():
     lay = Layout.preset("small")  # the paper layout takes 34 macro-steps, twice the time
     actor, m, trace, cost = _play("adg-cbs", lay, GridConfig(n_agvs=3), seed=0, world="physics")
@@ -204,6 +205,7 @@ class Disrupt(Hook):
             world.set_io(0, 0, False)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["adg-prioritised", "adg-cbs"])
 def test_lifelong_with_a_failure_keeps_tasks_flowing(name):
     lay = Layout.preset("paper")

@@ -36,6 +36,7 @@ def test_planners_are_registered_actors():
     assert set(PLANNERS) == {"pibt", "prioritised", "cbs"} and set(PLANNERS) <= set(actor_names())
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", PLANNERS)
 @pytest.mark.parametrize(("layout", "n_agvs"), [("small", 4), ("paper", 10)])
 def test_planner_moves_are_never_refused_and_pass_the_validator(name, layout, n_agvs):
@@ -51,6 +52,7 @@ def test_planner_moves_are_never_refused_and_pass_the_validator(name, layout, n_
     assert actor.stats.seconds > 0 and np.isfinite(actor.stats.ms_per_step)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", PLANNERS)
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_planners_finish_at_least_as_many_tasks_as_shortest_path(name, seed):
@@ -78,6 +80,7 @@ class Events(Hook):
             world.insert_task(0, shelf=7)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", PLANNERS)
 def test_replanning_on_events_keeps_tasks_flowing(name):
     lay = Layout.preset("paper")
@@ -132,6 +135,7 @@ def test_queue_goals_make_shared_goals_distinct():
     assert all(graph.dist(q)[c] + field[q] == field[c] for q, c in on_the_way)
 
 
+@pytest.mark.slow
 def test_best_known_score_is_at_least_shortest_paths():
     lay = Layout.preset("paper")
     config = GridConfig(n_agvs=5)
@@ -150,6 +154,7 @@ def test_best_command_prints_json(capsys):
     assert main(["best", "--wall-seconds", "0"]) == 2
 
 
+@pytest.mark.slow
 def test_compare_on_tiny_settings_writes_its_files(capsys, tmp_path):
     out = tmp_path / "compare"
     argv = ["compare", "--layout", "small", "--n-agvs", "3", "--policy", "shortest-path", "pibt", "cbs"]
@@ -193,6 +198,7 @@ def test_compare_on_tiny_settings_writes_its_files(capsys, tmp_path):
     assert [c["actor"] for c in data["cases"]] == [r["actor"] for r in rows]
 
 
+@pytest.mark.slow
 def test_compare_runs_a_checkpoint_beside_the_planners(capsys, tmp_path):
     config = tmp_path / "tiny.toml"
     config.write_text(
@@ -214,6 +220,7 @@ def test_compare_runs_a_checkpoint_beside_the_planners(capsys, tmp_path):
     assert float(rows[2]["plan_ms"]) > 0 and rows[2]["throughput"] != ""
 
 
+@pytest.mark.slow
 def test_bench_plan_prints_json(capsys):
     assert main(["bench", "plan", "--wall-seconds", "0.01", "--json"]) == 0
     data = json.loads(capsys.readouterr().out)

@@ -378,6 +378,7 @@ def test_pibt_solve_small_fleet_with_goal_sequences(paper):
     assert_valid(paper, starts, result.paths, goals=goals)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_fifty_agents_with_one_task_each(paper, seed):
     """LaCAM plans every instance; LNS then only lowers the sum of costs (ratios: training/plan_check.py)."""

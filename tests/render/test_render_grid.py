@@ -256,9 +256,23 @@ def test_a_grid_gif_follows_the_frame_size_asked_for(tmp_path, capsys, width, he
     from agvsim.cli import main
 
     out = tmp_path / "v.mp4"
-    args = ["render", "--world", "grid", "--layout", "small", "--n-agvs", "2", "--steps", "2", "--gif", "--quiet"]
+    args = [
+        "render",
+        "--world",
+        "grid",
+        "--layout",
+        "small",
+        "--n-agvs",
+        "2",
+        "--steps",
+        "2",
+        "--gif",
+        "--quiet",
+    ]
     assert main([*args, "--width", str(width), "--height", str(height), "--out", str(out)]) == 0
     assert read_video(out)[1] == (height, width)
     assert read_video(out.with_suffix(".gif"))[1] == (height // 2, width // 2)
-    assert main([*args, "--width", str(width), "--height", str(height), "--out", str(tmp_path / "g.gif")]) == 0
+    assert (
+        main([*args, "--width", str(width), "--height", str(height), "--out", str(tmp_path / "g.gif")]) == 0
+    )
     assert read_video(tmp_path / "g.gif")[1] == (height // 2, width // 2)  # a GIF alone: the same

@@ -103,6 +103,7 @@ def test_missing_egl_says_which_packages_to_install(monkeypatch):
 
 
 # ---------------------------------------------------------------------- frames
+@pytest.mark.slow
 @needs_egl
 def test_frames_are_rich_for_every_camera():
     core = PhysicsCore(Layout.preset("paper"), GridConfig(n_agvs=10))
@@ -140,6 +141,7 @@ def test_agvs_show_their_state_colour_where_their_poses_project():
         assert nearest_state(rgb) == want[i]
 
 
+@pytest.mark.slow
 @needs_egl
 def test_target_rings_and_trails_are_drawn_in_the_agv_colour():
     core = small_core(4)
@@ -234,6 +236,7 @@ def test_frame_tap_follows_simulated_time_and_restores_the_stepper():
 
 
 # ---------------------------------------------------------------------- videos
+@pytest.mark.slow
 @needs_egl
 def test_render_physics_rollout_writes_videos_with_the_expected_frames(tmp_path):
     out = tmp_path / "physics.mp4"
@@ -259,6 +262,7 @@ def test_render_physics_rollout_writes_videos_with_the_expected_frames(tmp_path)
     assert info["dropped"] == 0
 
 
+@pytest.mark.slow
 @needs_egl
 def test_side_by_side_rollout_shows_grid_and_physics(tmp_path):
     out = tmp_path / "both.mp4"
@@ -292,6 +296,7 @@ def test_a_checkpoint_policy_drives_the_physics_rollout(tmp_path):
         render_physics_rollout("paper", checkpoint=ckpt, out=tmp_path / "q.mp4", progress=False)
 
 
+@pytest.mark.slow
 @needs_egl
 def test_bench_render_reports_physics_and_grid_rates():
     result = bench_render(320, 240, wall_seconds=0.5, layout="small", n_agvs=3)

@@ -176,6 +176,7 @@ def test_async_grid_training_is_deterministic(tmp_path):
     assert runs[0] == runs[1]
 
 
+@pytest.mark.slow
 def test_physics_training_gives_the_same_run_in_one_process_or_two(tmp_path):
     runs = []
     for name, workers in (("p1", 1), ("p2", 2)):

@@ -201,6 +201,7 @@ LEARN_EPISODES = 160
 """Episode budget of the learning test (20 iterations of 8 envs)."""
 
 
+@pytest.mark.slow
 def test_a_tiny_run_learns(tmp_path):
     """On the small warehouse with one fixed task set, the sum of rewards clearly goes up."""
     cfg = small_config(
@@ -220,6 +221,7 @@ def test_a_tiny_run_learns(tmp_path):
     assert last > first + 20, (first, last)
 
 
+@pytest.mark.slow
 def test_a_small_fleet_learns_to_route_as_well_as_the_shortest_path_rule(tmp_path):
     """The default settings learn: 3 AGVs on the small warehouse, one fixed task set, a fixed
     budget of episodes; the greedy policy then delivers every task, hits nothing, and scores at
@@ -251,6 +253,7 @@ def test_a_small_fleet_learns_to_route_as_well_as_the_shortest_path_rule(tmp_pat
 
 
 # ---------------------------------------------------------------------- checkpoints, resume, determinism
+@pytest.mark.slow
 def test_same_seed_gives_identical_csv(tmp_path):
     texts = []
     for name in ("a", "b"):
@@ -262,6 +265,7 @@ def test_same_seed_gives_identical_csv(tmp_path):
     assert (tmp_path / "c" / "metrics.csv").read_text() != texts[0]
 
 
+@pytest.mark.slow
 def test_resume_continues_bit_for_bit(tmp_path):
     full = Trainer(small_config(tmp_path, name="full", episodes=24))
     full.run(progress=False)
@@ -275,6 +279,7 @@ def test_resume_continues_bit_for_bit(tmp_path):
         torch.testing.assert_close(value, resumed.net.state_dict()[key], rtol=0, atol=0)
 
 
+@pytest.mark.slow
 def test_saved_policy_acts_identically_after_loading(tmp_path):
     trainer = Trainer(small_config(tmp_path))
     trainer.run(progress=False)

@@ -143,6 +143,7 @@ def test_bootstrapped_gae_by_hand(tmp_path):
     np.testing.assert_allclose(ret, adv + ro.values)
 
 
+@pytest.mark.slow
 def test_bootstrapping_is_deterministic_and_changes_training(tmp_path):
     def train(name, truncation):
         tr = trainer(tmp_path, name=name, ppo=PPOConfig(truncation=truncation))

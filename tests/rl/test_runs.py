@@ -87,6 +87,7 @@ def test_a_run_that_raises_releases_its_folder(tmp_path, monkeypatch):
     Trainer(cfg).run(progress=False)  # trainer (still referenced) no longer holds the folder
 
 
+@pytest.mark.slow
 def test_another_process_holding_the_folder_is_named_and_its_crash_frees_it(tmp_path):
     run_dir = tmp_path / "runs" / "t"
     holder = subprocess.Popen(
@@ -262,6 +263,7 @@ WRONG_FOR = {  # values of a type each kind of field must not accept
 }
 
 
+@pytest.mark.slow
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(data=st.data())
 def test_fuzzed_checkpoints_give_one_line_checkpoint_errors(tmp_path_factory, trained, data):
