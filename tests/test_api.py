@@ -93,10 +93,30 @@ def test_spaces_and_dtypes():
     assert (env.state() >= 0).all()
 
 
-def test_observations_stay_in_space_on_every_preset():
-    for layout in ("paper-oneway", "depot"):
-        env = parallel_env(layout, n_agvs=8, max_steps=40)
-        rollout(env, seed=1, action_seed=2, steps=45)  # asserts obs in space every step
+@pytest.mark.parametrize("layout", ["paper-oneway", "depot"])
+def test_observations_stay_in_space_and_masks_allow_only_real_moves_on_every_preset(layout):
+    env = parallel_env(layout, n_agvs=8, max_steps=40)
+    core, rng = env.core, np.random.default_rng(2)
+    obs, _ = env.reset(seed=1)
+    resets = 0
+    for _ in range(45):
+        if not env.agents:
+            obs, _ = env.reset()
+            resets += 1
+        for name in env.agents:
+            assert obs[name] in env.observation_space(name), f"{layout}: {name}'s observation left its space"
+        # An allowed move leads to another cell: never into a shelf, off the grid or against a
+        # one-way lane (those lead nowhere, next_cell is the AGV's own cell), never onto an AGV.
+        mask = np.stack([obs[f"agv_{i}"]["action_mask"] for i in range(core.n_agvs)])
+        pos = core.pos[0]
+        lead = core.layout.next_cell.reshape(-1, N_MOVES)[pos]
+        moves = mask[:, 1:].astype(bool)
+        assert (lead[:, 1:][moves] != np.repeat(pos, 4).reshape(-1, 4)[moves]).all(), layout
+        assert not np.isin(lead[:, 1:][moves], pos).any(), f"{layout}: a mask allows a move onto an AGV"
+        assert (mask[:, Move.WAIT] == 1).all()
+        obs = env.step(masked_actions(env, obs, rng))[0]
+        assert len(set(core.pos[0].tolist())) == core.n_agvs, f"{layout}: two AGVs share a cell"
+    assert resets == 1, f"{layout}: 45 steps of 40-step episodes reset once, not {resets} times"
 
 
 def test_missing_actions_wait_and_infos_hold_terms():
