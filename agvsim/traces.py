@@ -8,8 +8,10 @@ data and sha256, as a checkpoint embeds it: :func:`agvsim.layout.layout_record`)
 :class:`~agvsim.grid.GridConfig`, the world (its registered name, :mod:`agvsim.worlds`; for a
 physical world how it executed moves and its :class:`~agvsim.physics.config.PhysicsConfig`), the
 actor's name, the seed and episode index, the
-step time and the episode's metrics. :func:`load_trace` checks all of it and returns a
-:class:`SavedTrace`; whatever is wrong is one :class:`TraceError` line naming the file.
+step time and the episode's metrics. :func:`load_trace` checks all of it, and with
+:func:`check_states` that every state in it is one a world can reach (no AGV on a shelf or two in
+one cell, no leg 99, no NaN pose, no time going back), and returns a :class:`SavedTrace`; whatever
+is wrong is one :class:`TraceError` line naming the file (and the array, step and AGV at fault).
 
 The file is a zip of ``.npy`` arrays that ``numpy.load`` reads, written here rather than by
 ``numpy.savez`` because that stamps each member with the wall-clock time: here every member has a
@@ -139,6 +141,9 @@ def save_trace(
     }
     arrays = _arrays(trace)
     _check(arrays, header, layout, config, f"trace of {actor!r}", ValueError)
+    check_states(
+        arrays, layout, world=world, execution=execution, physics=physics, where=f"trace of {actor!r}"
+    )
     text = json.dumps(header, sort_keys=True, separators=(",", ":"), ensure_ascii=False, allow_nan=False)
     members = {HEADER: np.frombuffer(text.encode(), dtype=np.uint8), **arrays}
     buffer = io.BytesIO()
@@ -187,6 +192,9 @@ def load_trace(path: str | Path) -> SavedTrace:
         physics = _typed(PhysicsConfig, header["physics"], path, "physics")
     arrays = {name: members[name] for name in _ARRAYS if name in members}
     _check(arrays, header, layout, config, str(path), TraceError)
+    check_states(
+        arrays, layout, world=header["world"], execution=header["execution"], physics=physics, where=str(path)
+    )
     events = [(int(s), int(a), EVENTS[int(k)]) for s, a, k in arrays.pop("events").tolist()]
     trace = EpisodeTrace(events=events, **arrays)
     metrics = {k: math.nan if v is None else float(v) for k, v in header["metrics"].items()}
@@ -274,7 +282,8 @@ def _typed(cls, data, path: Path, field: str):
 
 # ---------------------------------------------------------------------- consistency
 def _check(arrays: dict, header: dict, layout: Layout, config: GridConfig, where: str, error) -> None:
-    """Every array the file needs, with shapes, types and values that agree with each other."""
+    """Every array the file needs, with shapes and types that agree with each other (their values:
+    :func:`check_states`)."""
     physics = world_entry(header["world"]).physical
     for name in (*_REQUIRED, *(_PHYSICS_REQUIRED if physics else ())):
         if name not in arrays:
@@ -309,20 +318,132 @@ def _check(arrays: dict, header: dict, layout: Layout, config: GridConfig, where
             raise error(f"{where}: trace '{name}' has shape {a.shape}, expected {want} ({steps} steps)")
         if a.dtype.kind not in {"i": "iu", "b": "b", "f": "fiu"}[kind]:
             raise error(f"{where}: trace '{name}' holds {a.dtype}, expected {_KINDS[kind]}")
-    for name in ("cells", "targets"):
-        bad = arrays[name][(arrays[name] < 0) | (arrays[name] >= layout.n_cells)]
-        if len(bad):
-            raise error(f"{where}: trace '{name}' holds cell {int(bad[0])}, outside 0..{layout.n_cells - 1}")
-    events = arrays["events"]
-    if len(events) and not (
-        ((events[:, 0] >= 1) & (events[:, 0] <= steps)).all()
-        and ((events[:, 1] >= 0) & (events[:, 1] < n)).all()
-        and ((events[:, 2] >= 0) & (events[:, 2] < len(EVENTS))).all()
-    ):
-        raise error(f"{where}: trace 'events' names a step, AGV or kind outside the episode")
 
 
 _KINDS = {"i": "integers", "b": "booleans", "f": "numbers"}
 
 
-__all__ = ["FORMAT", "VERSION", "SavedTrace", "TraceError", "load_trace", "save_trace"]
+# ---------------------------------------------------------------------- possible states
+YAW_LIMIT = 2 * math.pi
+"""The largest yaw (rad) a pose may hold: the physics reports yaw wrapped to [-pi, pi]."""
+
+
+def check_states(
+    arrays: dict[str, np.ndarray],
+    layout: Layout,
+    *,
+    world: str,
+    execution: str | None = None,
+    physics: PhysicsConfig | None = None,
+    where: str = "trace",
+) -> None:
+    """Refuse a trace whose arrays (shapes already checked) hold a state no world can reach.
+
+    A replay draws what the file says without simulating, so an edited or damaged file would
+    otherwise show an AGV inside a shelf, two AGVs in one cell or a pose far off the floor as if
+    the episode had done it. Checked here: cells and targets on the layout's passable cells,
+    one AGV per cell (except where physics executes moves asynchronously: there an AGV's cell is
+    the one its centre is in, and two small AGVs may share one), moves among the five, legs
+    and task kinds that exist, poses finite and on the floor with a wrapped yaw, contact ticks
+    not negative, times finite, from 0 and never going back, and events naming steps and AGVs of
+    the episode. Step 0 is the state after reset; the move of step ``t`` is row ``t - 1``.
+
+    Raises:
+        TraceError: the first impossible value, in one line naming the array, the step and the AGV.
+    """
+    from .grid.lifecycle import IDLE, PARK
+    from .moves import N_MOVES
+    from .tasks import INBOUND, OUTBOUND
+
+    def refuse(name: str, index: tuple, what: str, after: int = 0) -> None:
+        step = f"step {int(index[0]) + after}"
+        agv = f", AGV {int(index[1])}" if len(index) > 1 and name != "io_open" else ""
+        raise TraceError(f"{where}: trace '{name}' at {step}{agv} {what}")
+
+    def first(bad: np.ndarray):
+        hits = np.argwhere(bad)
+        return tuple(hits[0]) if len(hits) else None
+
+    for name in ("cells", "targets"):
+        cells = arrays[name]
+        at = first((cells < 0) | (cells >= layout.n_cells))
+        if at is not None:
+            refuse(name, at, f"holds cell {int(cells[at])}, outside the layout's 0..{layout.n_cells - 1}")
+        at = first(~layout.passable[cells])
+        if at is not None:
+            row, col = (int(v) for v in layout.rc(int(cells[at])))
+            refuse(name, at, f"holds cell {int(cells[at])} (row {row}, col {col}), a shelf or obstacle")
+    if not (world_entry(world).physical and execution != EXECUTIONS[0]):
+        cells = arrays["cells"]
+        order = np.argsort(cells, axis=1, kind="stable")
+        ranked = np.take_along_axis(cells, order, axis=1)
+        at = first(ranked[:, 1:] == ranked[:, :-1])
+        if at is not None:
+            step, k = at
+            a, b = sorted((int(order[step, k]), int(order[step, k + 1])))
+            refuse("cells", (step, a), f"shares cell {int(ranked[step, k])} with AGV {b}")
+    ranges = {
+        "moves": (0, N_MOVES - 1, 1),
+        "phases": (IDLE, PARK, 0),
+        "kinds": (min(OUTBOUND, INBOUND), max(OUTBOUND, INBOUND), 0),
+    }
+    for name, (low, high, after) in ranges.items():
+        values = arrays[name]
+        at = first((values < low) | (values > high))
+        if at is not None:
+            refuse(name, at, f"holds {int(values[at])}, outside {low}..{high}", after)
+    if "poses" in arrays:
+        cell_size = physics.cell_size if physics is not None else 1.0
+        poses = arrays["poses"].astype(np.float64)
+        at = first(~np.isfinite(poses).all(axis=2))
+        if at is not None:
+            refuse("poses", at, f"holds {tuple(float(v) for v in poses[at])}, not finite")
+        for axis, (extent, label) in enumerate(((layout.width, "x"), (layout.height, "y"))):
+            value = poses[..., axis]  # a cell of slack around the floor: bodies pushed at its edge
+            at = first((value < -cell_size) | (value > (extent + 1) * cell_size))
+            if at is not None:
+                refuse(
+                    "poses",
+                    at,
+                    f"holds {label} = {float(value[at]):g} m, off the {extent * cell_size:g} m floor",
+                )
+        at = first(np.abs(poses[..., 2]) > YAW_LIMIT)
+        if at is not None:
+            refuse("poses", at, f"holds yaw {float(poses[at][2]):g} rad, beyond +-2 pi")
+    if "contacts" in arrays:
+        at = first((arrays["contacts"] < 0).any(axis=2))
+        if at is not None:
+            refuse("contacts", at, "holds negative contact ticks", 1)
+    if "times" in arrays:
+        times = arrays["times"].astype(np.float64)
+        at = first(~np.isfinite(times) | (times < 0))
+        if at is not None:
+            refuse("times", at, f"holds {float(times[at]):g} s, not a time since the episode began")
+        at = first(np.diff(times) < 0)
+        if at is not None:
+            refuse(
+                "times",
+                (at[0] + 1,),
+                f"goes back from {float(times[at[0]]):g} s to {float(times[at[0] + 1]):g} s",
+            )
+    events = arrays["events"]
+    steps, n = arrays["moves"].shape
+    at = first((events[:, 0] < 1) | (events[:, 0] > steps))
+    if at is not None:
+        raise TraceError(
+            f"{where}: trace 'events' row {int(at[0])} names step {int(events[at[0], 0])}, outside 1..{steps}"
+        )
+    at = first((events[:, 1] < 0) | (events[:, 1] >= n))
+    if at is not None:
+        raise TraceError(
+            f"{where}: trace 'events' at step {int(events[at[0], 0])} names AGV {int(events[at[0], 1])}, outside 0..{n - 1}"
+        )
+    at = first((events[:, 2] < 0) | (events[:, 2] >= len(EVENTS)))
+    if at is not None:
+        raise TraceError(
+            f"{where}: trace 'events' at step {int(events[at[0], 0])}, AGV {int(events[at[0], 1])} names kind "
+            f"{int(events[at[0], 2])}, outside 0..{len(EVENTS) - 1}"
+        )
+
+
+__all__ = ["FORMAT", "VERSION", "SavedTrace", "TraceError", "check_states", "load_trace", "save_trace"]

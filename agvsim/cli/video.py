@@ -5,36 +5,52 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Literal
 
+from ..runspec import default, is_default
+from ..worlds import world_names
 from .args import LAYOUT, MAX_STEPS, N_AGVS, Switch, UsageError, one_actor, positive
 from .output import print_bench, print_pairs
 
 SIDE_BY_SIDE = "side-by-side"
 """A kind of video, not a world: the grid raster beside the physics, with the same seed."""
+VideoKind = Literal[(*world_names(), SIDE_BY_SIDE)]  # type: ignore[valid-type]
+"""What ``render --world`` takes: a registered world (:mod:`agvsim.worlds`) or side-by-side."""
+WORLD: str = default("physics")
+CAMERA: str = default("top")
+FOLLOW_AGV: int = default(0)
+SEED: int = default(0)
+"""Defaults of ``render`` marked (:func:`agvsim.runspec.default`), so a flag typed with its default
+value still counts as given: ``--seed 0`` with a trace, ``--camera top`` for a raster."""
+SPEED = 2.0
+"""Simulated seconds per second of physics video when ``--speed`` is left out."""
+RUN_FLAGS = ("layout", "n_agvs", "checkpoint", "policy", "max_steps", "lifelong", "seed")
+"""Flags that choose the episode: a saved trace is one already played, so none can be given with it."""
+PHYSICS_FLAGS = ("camera", "follow_agv", "speed", "shadows")
+"""Flags of a 3-D physics film: the grid raster has no camera, speed or shadows."""
 PHYSICS_STEPS = 16
 """Env steps a physics video shows when no duration is given: about 30 s of video at ``--speed 2``."""
 
 
 def render(
-    world: Literal["physics", "grid", "side-by-side"] = "physics",
+    world: VideoKind = WORLD,
     layout: str = LAYOUT,
     n_agvs: int = N_AGVS,
     checkpoint: Path | None = None,
     policy: str | None = None,
-    camera: Literal["top", "perspective", "follow"] = "top",
-    follow_agv: int = 0,
+    camera: Literal["top", "perspective", "follow"] = CAMERA,
+    follow_agv: int = FOLLOW_AGV,
     width: int = 640,
     height: int = 480,
     fps: float | None = None,
-    speed: float = 2.0,
+    speed: float | None = None,
     steps: int | None = None,
     video_seconds: float | None = None,
     tasks: int | None = None,
     max_steps: int = MAX_STEPS,
     lifelong: Switch = False,
-    seed: int = 0,
+    seed: int = SEED,
     out: Path | None = None,
     gif: bool = False,
-    shadows: bool = False,
+    shadows: Switch = False,
     trace: Path | None = None,
     quiet: bool = False,
     json: bool = False,
@@ -45,7 +61,7 @@ def render(
     ends. With none of them, a grid video shows the whole episode and a physics video 16 steps.
 
     Args:
-        world: physics (MuJoCo, EGL), grid (top-down raster, no OpenGL) or side-by-side (both, same seed).
+        world: A registered world (agvsim.worlds): physics (MuJoCo, EGL, in 3-D); grid or async-grid (a top-down raster, no OpenGL); or side-by-side (both, same seed).
         layout: Preset name or layout file (a checkpoint brings its own: leave it out).
         n_agvs: AGVs (a checkpoint brings its own: leave it out).
         checkpoint: A trained policy (agvsim train), acting greedily, instead of --policy.
@@ -55,7 +71,7 @@ def render(
         width: Frame width in pixels (a multiple of 16).
         height: Frame height in pixels (a multiple of 16).
         fps: Frames per second of video (default: 8 for grid, one frame per step; 20 for physics).
-        speed: Physics: simulated seconds per second of video (1: real time).
+        speed: Physics: simulated seconds per second of video (1: real time; default 2).
         steps: Stop after this many env steps.
         video_seconds: Stop once the video is this long.
         tasks: Stop once this many tasks are done (more than an episode has needs --lifelong).
@@ -65,7 +81,7 @@ def render(
         out: Output file (.mp4 or .gif); default renders/<world>-rollout.mp4.
         gif: Also write a GIF beside the MP4.
         shadows: Render shadows (slower).
-        trace: Draw a saved trace (agvsim evaluate --save-trace) instead of simulating (--world grid: as grid).
+        trace: Draw a saved trace (agvsim evaluate --save-trace) instead of simulating (--world grid: as grid); flags that choose an episode cannot be given with it.
         quiet: No progress.
         json: Print what was written (and the episode's metrics) as JSON instead of a table.
     """
@@ -77,22 +93,26 @@ def render(
     )  # fmt: skip
     if width % 16 or height % 16:
         raise UsageError(f"--width and --height must be multiples of 16, got {width}x{height}")
+    flags = dict(
+        layout=layout, n_agvs=n_agvs, checkpoint=checkpoint, policy=policy, max_steps=max_steps,
+        lifelong=lifelong, seed=seed, camera=camera, follow_agv=follow_agv, speed=speed, shadows=shadows,
+    )  # fmt: skip
     if trace is not None:
-        given = {
-            "--layout": layout != "paper", "--n-agvs": n_agvs != N_AGVS, "--checkpoint": checkpoint is not None,
-            "--policy": policy is not None, "--max-steps": max_steps != 50, "--lifelong": lifelong,
-            "--seed": seed != 0,
-        }  # fmt: skip
-        if any(given.values()):
-            flags = ", ".join(flag for flag, on in given.items() if on)
-            raise UsageError(f"--trace replays a saved episode: {flags} cannot be given with it")
+        typed = _typed(flags, RUN_FLAGS)
+        if typed:
+            raise UsageError(f"--trace replays a saved episode: {typed} cannot be given with it")
         result = _render_trace(
             trace, world, out, camera=camera, follow_agv=follow_agv, width=width, height=height, fps=fps,
-            speed=speed, steps=steps, video_seconds=video_seconds, tasks=tasks, gif=gif, shadows=shadows,
-            progress=not quiet,
+            speed=SPEED if speed is None else speed, steps=steps, video_seconds=video_seconds, tasks=tasks,
+            gif=gif, shadows=shadows, progress=not quiet, physics_flags=_typed(flags, PHYSICS_FLAGS),
         )  # fmt: skip
         print_pairs("render" if json else f"render {result.pop('path')}", result, as_json=json)
         return
+    if not _physical(world) and _typed(flags, PHYSICS_FLAGS):
+        raise UsageError(
+            f"--world {world} draws the grid as a raster: {_typed(flags, PHYSICS_FLAGS)} film physics "
+            "(pass --world physics, or leave them out)"
+        )
     if not 0 <= follow_agv < n_agvs and checkpoint is None:
         raise UsageError(f"--follow-agv must be an AGV from 0 to {n_agvs - 1}, got {follow_agv}")
     name = one_actor(policy, checkpoint)
@@ -115,7 +135,7 @@ def render(
         result = render_grid_rollout(
             lay, config, policy=name, steps=steps, seed=seed, out=out, fps=fps or 8, gif=gif,
             progress=not quiet, checkpoint=checkpoint, width=width, height=height,
-            video_seconds=video_seconds, tasks=tasks,
+            video_seconds=video_seconds, tasks=tasks, world=world,
         )  # fmt: skip
     else:
         from ..render.egl import ensure_egl
@@ -126,7 +146,8 @@ def render(
         result = render_physics_rollout(
             lay, config, policy=name, steps=steps, seed=seed, out=out, fps=fps or 20, width=width,
             height=height, camera=camera, gif=gif, progress=not quiet, checkpoint=checkpoint,
-            side_by_side=world == SIDE_BY_SIDE, speed=speed, video_seconds=video_seconds, tasks=tasks,
+            side_by_side=world == SIDE_BY_SIDE, speed=SPEED if speed is None else speed,
+            video_seconds=video_seconds, tasks=tasks,
             follow_agv=follow_agv, shadows=shadows,
         )  # fmt: skip
     if json:
@@ -135,6 +156,16 @@ def render(
         print_pairs(
             f"render {result['path']}", {k: v for k, v in result.items() if k != "path"}, as_json=False
         )
+
+
+def _typed(flags: dict, names: tuple[str, ...]) -> str:
+    """The flags among ``names`` the user gave (``--a, --b``; empty if none): a value that is not
+    None, a switch turned on, and a marked default (:func:`agvsim.runspec.default`) only if typed,
+    so ``--seed 0`` with a trace is refused like ``--seed 3``."""
+    given = [
+        name for name in names if not (flags[name] is None or flags[name] is False or is_default(flags[name]))
+    ]
+    return ", ".join("--" + name.replace("_", "-") for name in given)
 
 
 def _writable_video(out: Path, gif: bool) -> Path:
@@ -150,8 +181,10 @@ def _writable_video(out: Path, gif: bool) -> Path:
     return out
 
 
-def _render_trace(trace: Path, world: str, out: Path | None, *, fps, **options) -> dict:
-    """Draw a saved trace: the grid raster for grid traces and ``--world grid``, else a physics replay."""
+def _render_trace(trace: Path, world: str, out: Path | None, *, fps, physics_flags: str, **options) -> dict:
+    """Draw a saved trace: the grid raster for a trace of a grid world and for ``--world`` a grid
+    world, else a physics replay; a flag the drawing cannot honour (``physics_flags`` given for a
+    raster, ``--world physics`` typed for a trace without poses) is refused."""
     if _physical(world):
         from ..render.egl import ensure_egl
 
@@ -163,6 +196,13 @@ def _render_trace(trace: Path, world: str, out: Path | None, *, fps, **options) 
     kind = "grid" if grid_only else world
     if not _physical(saved.world) and world == SIDE_BY_SIDE:
         raise UsageError(f"{trace}: a grid trace has no physics to show side by side (drop --world)")
+    if not _physical(saved.world) and _physical(world) and not is_default(world):
+        raise UsageError(f"{trace}: a {saved.world} trace has no poses to film in physics (drop --world)")
+    if grid_only and physics_flags:
+        why = f"--world {world}" if _physical(saved.world) else f"a {saved.world} trace"
+        raise UsageError(
+            f"{trace}: drawn as a grid raster ({why}), which has no {physics_flags} (leave them out)"
+        )
     if not 0 <= options["follow_agv"] < saved.config.n_agvs:
         raise UsageError(
             f"--follow-agv must be an AGV from 0 to {saved.config.n_agvs - 1} of the trace, "

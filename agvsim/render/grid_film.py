@@ -16,13 +16,12 @@ import math
 import time
 from pathlib import Path
 
-import numpy as np
-
 from ..actors import resolve_actor
 from ..episode import Actor, Hook, Stop, run_episodes
-from ..grid import GridConfig, GridCore
+from ..grid import GridConfig
 from ..layout import Layout
 from ..progress import progress as show_progress
+from ..worlds import make_world, world_entry
 from . import palette as pal
 from .compose import BLOCK, round_up
 from .grid_raster import GridRasterizer, TrailRecorder
@@ -49,6 +48,7 @@ def render_grid_rollout(
     video_seconds: float | None = None,
     tasks: int | None = None,
     actor: Actor | None = None,
+    world: str = "grid",
 ) -> dict:
     """Run one seeded episode and write its video; returns what was written and how fast.
 
@@ -57,7 +57,9 @@ def render_grid_rollout(
             the run's).
         config: the grid world (default ``GridConfig()``; with ``checkpoint``: the run's).
         policy: a registered actor name (:mod:`agvsim.actors`); ignored with ``checkpoint``.
-        steps: most steps to render (default: until the episode ends, ``config.max_steps``).
+        steps: most steps to render (default: until the episode ends; ``config.max_steps`` in
+            the grid, where every step is a grid step; a world whose AGVs move out of step
+            takes a step each time some AGV decides, and ends by its own clock).
         seed: seeds the world (start cells, tasks) and the actor's generator: episode 0 of it.
         out: ``.mp4`` (plus a ``.gif`` beside it with ``gif``) or ``.gif`` (GIF only).
         fps: steps per second of video.
@@ -71,6 +73,8 @@ def render_grid_rollout(
         video_seconds: stop once the video lasts this long (``ceil(video_seconds * fps)`` frames).
         tasks: stop once this many tasks are done (more than an episode has is refused).
         actor: an actor to run instead of ``policy``/``checkpoint`` (give ``layout`` and ``config``).
+        world: a registered world that is not physical (:mod:`agvsim.worlds`): ``grid``, or
+            ``async-grid`` (AGVs out of step, each drawn in the cell it stands in after the step).
 
     Returns:
         ``frames``, ``seconds`` (wall time of simulating, drawing and encoding), ``render_fps``
@@ -79,13 +83,17 @@ def render_grid_rollout(
         ``metrics`` (the episode's metrics, as the runner reports them).
     """
     act, layout, config = resolve_actor(policy, checkpoint, layout, config, actor=actor)
-    if steps is None:
+    entry = world_entry(world)
+    if entry.physical:
+        raise ValueError(f"world {world!r} simulates bodies: film it with render_physics_rollout")
+    if steps is None and not entry.out_of_step:  # one step per grid step: the episode's length
         steps = config.max_steps
     check_duration(steps, video_seconds, tasks)
     if video_seconds is not None:
-        steps = min(steps, frame_limit(video_seconds, fps) - 1)
+        limit = frame_limit(video_seconds, fps) - 1
+        steps = limit if steps is None else min(steps, limit)
     out, gif_path, only_gif = video_outputs(out, gif)
-    core = GridCore(layout, config, n_envs=1)
+    core = make_world(world, layout, config, 1)
     stop = Stop(steps=steps, tasks=tasks)
     stop.check(core)  # before any file is opened
     raster = GridRasterizer(layout, cell_px=cell_px, width=width, height=height)
@@ -96,7 +104,9 @@ def render_grid_rollout(
     with contextlib.ExitStack() as stack:
         mp4 = None if only_gif else stack.enter_context(VideoWriter(out, fps))
         gif_out = None if gif_path is None else stack.enter_context(gif_writer(gif_path, fps, gif_stride))
-        bar = stack.enter_context(show_progress(steps + 1, f"render {out.name}", "frames", progress))
+        bar = stack.enter_context(
+            show_progress(None if steps is None else steps + 1, f"render {out.name}", "frames", progress)
+        )
 
         def emit(world, highlight=None) -> None:
             if trails is not None:
@@ -126,21 +136,18 @@ def render_grid_rollout(
 
 class GridFrames(Hook):
     """Calls ``emit(world, highlight)`` after the reset and after every step of env 0; ``highlight``
-    ``[1, N]`` marks the AGVs refused by another AGV in that step (None for the reset frame)."""
+    ``[1, N]`` marks the AGVs refused by another AGV in that step (the step's ``conflict`` events,
+    :class:`~agvsim.worlds.StepEvents`; None for the reset frame)."""
 
     def __init__(self, emit):
         self.emit = emit
-        self._conflicts: np.ndarray | None = None
 
     def on_reset(self, world, episodes) -> None:
-        self._conflicts = world.counters["conflicts"].copy()
         self.emit(world, None)
 
     def on_step(self, world, actions, result, running) -> None:
         if running[0]:
-            now = world.counters["conflicts"]
-            self.emit(world, now > self._conflicts)
-            self._conflicts = now.copy()
+            self.emit(world, result.events.conflict)
 
 
 def video_outputs(out: str | Path, gif: bool) -> tuple[Path, Path | None, bool]:

@@ -230,7 +230,6 @@ class PhysicsFilm(Hook):
         self.render_s, self.written, self.sim_time = 0.0, 0, 0.0
         self.tap: FrameTap | None = None
         self._grid_frame = None
-        self._conflicts = None
 
     def _redraw_grid(self, world, highlight=None) -> None:
         if self.raster is not None:
@@ -254,7 +253,6 @@ class PhysicsFilm(Hook):
         self.render_s += time.perf_counter() - t
 
     def on_reset(self, world, episodes) -> None:
-        self._conflicts = world.counters["conflicts"].copy()
         self._redraw_grid(world)
         self.tap = self.stack.enter_context(
             FrameTap(world, self.interval, self._emit, on_tick=self.view.observe)
@@ -262,9 +260,7 @@ class PhysicsFilm(Hook):
         self.tap.poll()  # frame 0: the state after reset
 
     def on_step(self, world, actions, result, running) -> None:
-        now = world.counters["conflicts"]
-        self._redraw_grid(world, now > self._conflicts)
-        self._conflicts = now.copy()
+        self._redraw_grid(world, result.events.conflict)  # AGVs that touched or were refused by another
         if self.bar is not None:
             self.bar.advance(note=f"{self.written} frames")
 

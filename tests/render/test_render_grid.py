@@ -276,3 +276,47 @@ def test_a_grid_gif_follows_the_frame_size_asked_for(tmp_path, capsys, width, he
         main([*args, "--width", str(width), "--height", str(height), "--out", str(tmp_path / "g.gif")]) == 0
     )
     assert read_video(tmp_path / "g.gif")[1] == (height // 2, width // 2)  # a GIF alone: the same
+
+
+def test_the_film_rings_the_agvs_of_the_steps_conflict_events():
+    """GridFrames reads each step's ``conflict`` events (agvsim.worlds.StepEvents), not counters."""
+    from agvsim.actors import resolve_actor
+    from agvsim.episode import Hook, run_episodes
+    from agvsim.render.grid_film import GridFrames
+    from agvsim.worlds import make_world
+
+    actor, layout, config = resolve_actor("shortest-path", None, "small", GridConfig(n_agvs=6, max_steps=25))
+    rings, events = [], []
+
+    class Events(Hook):
+        def on_step(self, world, actions, result, running):
+            events.append(result.events.conflict.copy())
+
+    def emit(world, highlight=None):
+        rings.append(None if highlight is None else highlight.copy())
+
+    run_episodes(make_world("grid", layout, config), actor, 1, seed=1, hooks=[GridFrames(emit), Events()])
+    assert rings[0] is None and len(rings) == len(events) + 1
+    assert all(np.array_equal(r, e) for r, e in zip(rings[1:], events, strict=True))
+    assert any(e.any() for e in events)  # there were rings to draw
+
+
+def test_render_draws_an_async_grid_episode_with_the_raster(tmp_path, capsys):
+    """``render --world async-grid`` plays episode 0 of the seed in that world, as rollout does."""
+    import json
+
+    from agvsim.cli import main
+
+    run_argv = ["--policy", "shortest-path", "--layout", "small", "--n-agvs", "4", "--max-steps", "15"]
+    out = tmp_path / "a.mp4"
+    argv = ["render", "--world", "async-grid", *run_argv, "--seed", "2", "--width", "160", "--height", "160"]
+    assert main([*argv, "--quiet", "--json", "--out", str(out)]) == 0
+    film = json.loads(capsys.readouterr().out)
+    assert (
+        main(["rollout", "--world", "async-grid", *run_argv, "--seed", "2", "--episodes", "1", "--json"]) == 0
+    )
+    played = json.loads(capsys.readouterr().out)["episodes"][0]
+    assert film["metrics"] == played
+    assert read_video(out) == (film["steps"] + 1, (160, 160), 8.0)
+    assert main(["rollout", "--world", "grid", *run_argv, "--seed", "2", "--episodes", "1", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["episodes"][0] != played  # another world, not the grid

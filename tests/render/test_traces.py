@@ -109,7 +109,7 @@ def rewrite(path, change) -> None:
         ("version", "trace version 7 is not 1"),
         ("no targets", "trace has no 'targets' array"),
         ("short moves", "trace 'moves' has shape (17, 3), expected [18, 3] (18 steps)"),
-        ("bad cell", "trace 'cells' holds cell 9999, outside"),
+        ("bad cell", "trace 'cells' at step 4, AGV 1 holds cell 9999, outside the layout's 0..62"),
         ("edited layout", "embedded layout does not match its sha256"),
     ],
 )
@@ -185,13 +185,56 @@ def test_render_trace_writes_the_video_render_writes_for_that_seed(capsys, tmp_p
     assert read_video(tmp_path / "s.mp4")[0] == 6
 
 
-@pytest.mark.parametrize("flag", [["--policy", "random"], ["--seed", "3"], ["--n-agvs", "4"], ["--lifelong"]])
+RUN_FLAGS = [
+    ["--policy", "random"], ["--seed", "3"], ["--n-agvs", "4"], ["--lifelong"], ["--layout", "small"],
+    ["--max-steps", "20"], ["--checkpoint", "assets/checkpoints/generalist-5agv-lstm.pt"],
+    # the default values, typed: a trace cannot honour them either (they choose another episode)
+    ["--seed", "0"], ["--n-agvs", "5"], ["--layout", "paper"], ["--max-steps", "50"],
+]  # fmt: skip
+
+
+@pytest.mark.parametrize("flag", RUN_FLAGS, ids=" ".join)
 def test_run_flags_with_trace_are_refused(capsys, tmp_path, flag):
     saved(tmp_path / "t.npz")
     line = refused(
         capsys, "render", "--trace", str(tmp_path / "t.npz"), *flag, "--out", str(tmp_path / "x.mp4")
     )
     assert flag[0] in line and "--trace" in line
+    assert not (tmp_path / "x.mp4").exists()
+
+
+PHYSICS_FLAGS = [
+    ["--camera", "top"],
+    ["--camera", "follow"],
+    ["--follow-agv", "0"],
+    ["--speed", "2"],
+    ["--shadows"],
+]
+
+
+@pytest.mark.parametrize("flag", PHYSICS_FLAGS, ids=" ".join)
+def test_physics_flags_with_a_grid_trace_are_refused(capsys, tmp_path, flag):
+    """The raster has no camera, speed or shadows: typed (default value or not), they are refused."""
+    saved(tmp_path / "t.npz")
+    line = refused(
+        capsys, "render", "--trace", str(tmp_path / "t.npz"), *flag, "--out", str(tmp_path / "x.mp4")
+    )
+    assert flag[0] in line and "grid raster (a grid trace)" in line
+    assert not (tmp_path / "x.mp4").exists()
+
+
+@pytest.mark.parametrize("world", ["physics", "side-by-side"])
+def test_a_grid_trace_refuses_a_physics_film_asked_for(capsys, tmp_path, world):
+    saved(tmp_path / "t.npz")
+    line = refused(capsys, "render", "--trace", str(tmp_path / "t.npz"), "--world", world)
+    assert "a grid trace has no" in line and "drop --world" in line
+
+
+@pytest.mark.parametrize("flag", PHYSICS_FLAGS, ids=" ".join)
+def test_physics_flags_with_a_grid_rollout_are_refused(capsys, tmp_path, flag):
+    for world in ("grid", "async-grid"):
+        line = refused(capsys, "render", "--world", world, *flag, "--out", str(tmp_path / "x.mp4"))
+        assert flag[0] in line and f"--world {world} draws the grid as a raster" in line
     assert not (tmp_path / "x.mp4").exists()
 
 
@@ -258,3 +301,119 @@ def test_evaluate_saves_the_greedy_episode_0_of_a_checkpoint(tmp_path, tiny_chec
     assert "greedy" in saved.actor and (saved.seed, saved.episode) == (4, 0)
     plain = {k: None if v != v else v for k, v in saved.metrics.items()}  # --json writes NaN as null
     assert plain == evaluated  # the episode evaluated, not another one
+
+
+# ---------------------------------------------------------------------- impossible states
+@pytest.fixture(scope="module")
+def evaluated(tmp_path_factory):
+    """``{world: trace file}`` written by ``agvsim evaluate --save-trace`` (small layout, 3 AGVs)."""
+    folder = tmp_path_factory.mktemp("evaluated")
+    argv = ["--policy", "shortest-path", "--layout", "small", "--n-agvs", "3", "--episodes", "1"]
+    files = {}
+    for world, steps in (("grid", "20"), ("physics", "4")):
+        files[world] = folder / f"{world}.npz"
+        run = ["evaluate", *argv, "--world", world, "--max-steps", steps, "--save-trace", str(files[world])]
+        assert main([*run, "--json"]) == 0
+    return files
+
+
+def shelf_cell(layout) -> int:
+    return int(np.flatnonzero(~layout.passable)[0])
+
+
+def set_at(name, index, value):
+    """A change for :func:`rewrite`: member ``name`` holds ``value`` at ``index``."""
+
+    def change(members, header):
+        members[name] = members[name].copy()
+        members[name][index] = value(members) if callable(value) else value
+
+    return change
+
+
+STATES = {
+    "on a shelf": (
+        "grid", lambda lay: set_at("cells", (3, 1), shelf_cell(lay)),
+        "trace 'cells' at step 3, AGV 1 holds cell {shelf} (row 1, col 1), a shelf or obstacle",
+    ),
+    "heading into a shelf": (
+        "grid", lambda lay: set_at("targets", (2, 0), shelf_cell(lay)),
+        "trace 'targets' at step 2, AGV 0 holds cell {shelf} (row 1, col 1), a shelf or obstacle",
+    ),
+    "two in one cell": (
+        "grid", lambda lay: set_at("cells", (2, 2), lambda m: m["cells"][2, 0]),
+        "trace 'cells' at step 2, AGV 0 shares cell",
+    ),
+    "off the layout": (
+        "grid", lambda lay: set_at("cells", (5, 2), -3),
+        "trace 'cells' at step 5, AGV 2 holds cell -3, outside the layout's 0..62",
+    ),
+    "phase 99": ("grid", lambda lay: set_at("phases", (4, 2), 99), "trace 'phases' at step 4, AGV 2 holds 99, outside 0..3"),
+    "kind 7": ("grid", lambda lay: set_at("kinds", (0, 1), 7), "trace 'kinds' at step 0, AGV 1 holds 7, outside 0..1"),
+    "move 5": ("grid", lambda lay: set_at("moves", (0, 1), 5), "trace 'moves' at step 1, AGV 1 holds 5, outside 0..4"),
+    "move -1": ("grid", lambda lay: set_at("moves", (6, 0), -1), "trace 'moves' at step 7, AGV 0 holds -1, outside 0..4"),
+    "event of AGV 9": (
+        "grid", lambda lay: set_at("events", (0, 1), 9), "trace 'events' at step", "names AGV 9, outside 0..2",
+    ),
+    "NaN pose": (
+        "physics", lambda lay: set_at("poses", (2, 1, 0), np.nan), "trace 'poses' at step 2, AGV 1 holds (nan, ",
+    ),
+    "pose at 1e9": (
+        "physics", lambda lay: set_at("poses", (1, 2, 1), 1e9),
+        "trace 'poses' at step 1, AGV 2 holds y = 1e+09 m, off the 7 m floor",
+    ),
+    "yaw of 100 rad": (
+        "physics", lambda lay: set_at("poses", (3, 0, 2), 100.0),
+        "trace 'poses' at step 3, AGV 0 holds yaw 100 rad, beyond +-2 pi",
+    ),
+    "negative time": ("physics", lambda lay: set_at("times", 0, -1.0), "trace 'times' at step 0 holds -1 s"),
+    "time going back": (
+        "physics", lambda lay: set_at("times", 3, lambda m: m["times"][2] - 0.5), "trace 'times' at step 3 goes back",
+    ),
+    "infinite time": ("physics", lambda lay: set_at("times", 2, np.inf), "trace 'times' at step 2 holds inf s"),
+    "negative contacts": (
+        "physics", lambda lay: set_at("contacts", (1, 2, 0), -4), "trace 'contacts' at step 2, AGV 2 holds negative",
+    ),
+}  # fmt: skip
+
+
+def test_traces_written_by_evaluate_hold_only_possible_states(evaluated):
+    for world, path in evaluated.items():
+        saved_trace = load_trace(path)
+        assert saved_trace.world == world and saved_trace.steps >= 2
+
+
+@pytest.mark.parametrize("case", sorted(STATES))
+def test_an_impossible_state_is_one_line_naming_the_array_the_step_and_the_agv(
+    capsys, tmp_path, evaluated, case
+):
+    world, change, *says = STATES[case]
+    path = tmp_path / "t.npz"
+    path.write_bytes(evaluated[world].read_bytes())
+    layout = load_trace(path).layout
+    rewrite(path, change(layout))
+    with pytest.raises(TraceError) as err:
+        load_trace(path)
+    message = str(err.value)
+    assert message.startswith(f"{path}: ") and "\n" not in message, message
+    for part in says:
+        assert part.format(shelf=shelf_cell(layout)) in message, message
+    line = refused(
+        capsys, "render", "--trace", str(path), "--world", "grid", "--out", str(tmp_path / "x.mp4")
+    )
+    assert message in line and not (tmp_path / "x.mp4").exists()
+
+
+def test_two_agvs_may_share_a_cell_only_where_physics_runs_out_of_step(tmp_path):
+    """Asynchronous physics records the cell an AGV's centre is in: two small AGVs can be in one."""
+    trace, metrics, layout, config, actor = recorded(n_agvs=3, max_steps=6)
+    trace.cells[2, 1] = trace.cells[2, 0]
+    with pytest.raises(ValueError, match="trace 'cells' at step 2, AGV 0 shares cell"):
+        save_trace(tmp_path / "t.npz", trace, layout=layout, config=config, world="grid", actor="x", seed=0)
+    from agvsim.traces import check_states
+
+    arrays = {name: getattr(trace, name) for name in ("cells", "targets", "moves", "phases", "kinds")}
+    arrays["events"] = np.zeros((0, 3), np.int64)
+    check_states(arrays, layout, world="physics", execution="async")
+    with pytest.raises(TraceError, match="shares cell"):
+        check_states(arrays, layout, world="physics", execution="lockstep")
