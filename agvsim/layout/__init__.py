@@ -2,6 +2,7 @@
 
 from .cells import Cell, IOPoint, Rect
 from .errors import LayoutError
+from .family import FAMILIES, LayoutFamily, resolve_layout
 from .files import (
     layout_from_dict,
     layout_from_record,
@@ -9,19 +10,20 @@ from .files import (
     layout_sha256,
     load_layout,
     load_movingai,
-    resolve_layout,
     save_layout,
 )
 from .layout import UNREACHABLE, Layout
 from .warehouse import PRESETS, WarehouseConfig, preset
 
 __all__ = [
+    "FAMILIES",
     "PRESETS",
     "UNREACHABLE",
     "Cell",
     "IOPoint",
     "Layout",
     "LayoutError",
+    "LayoutFamily",
     "Rect",
     "WarehouseConfig",
     "layout_from_dict",

@@ -17,6 +17,7 @@ from ..grid import GridConfig
 from ..grid.asynchronous import AsyncGridConfig
 from ..typed import FOLDER_NAME, ConfigError, check, is_folder_name, non_empty, read, setting, show
 from ..worlds import WorldName
+from .curriculum import CurriculumConfig, check_curriculum
 
 
 @dataclass(frozen=True)
@@ -125,6 +126,28 @@ class TrainConfig:
     """The grid world (fleet size, episode length, masks, reward, tasks)."""
     ppo: PPOConfig = field(default_factory=PPOConfig)
     """PPO hyper-parameters."""
+    keep: Literal["last", "best"] = "last"
+    """Which policy the run keeps: ``last`` (the paper's protocol: the policy training ends with, in
+    ``checkpoint.pt``) or ``best``: also ``best.pt``, the best policy of greedy evaluations on
+    held-out task sets every ``eval_every`` episodes (:mod:`agvsim.rl.keep_best`)."""
+    eval_every: int = setting(50, ge=1)
+    """Episodes between the evaluations of ``keep = "best"`` (and one when training ends)."""
+    eval_episodes: int = setting(16, ge=1)
+    """Held-out episodes per evaluation of ``keep = "best"``."""
+    eval_tasks: Literal["held-out", "own"] = "held-out"
+    """What ``keep = "best"`` evaluates on: held-out task sets (seeds from 2**63 up) or, with
+    ``fixed_tasks``, the run's own task set (the paper's per-task-set score)."""
+    imitate: str | None = setting(None, test=non_empty, says="a planner's actor name")
+    """Pretrain by behaviour cloning of this planner's moves (an actor name: ``pibt``, ``lacam``,
+    ``prioritised``...) before PPO (:mod:`agvsim.rl.imitation`)."""
+    imitate_episodes: int = setting(32, ge=1)
+    """Planner episodes recorded for imitation."""
+    imitate_epochs: int = setting(20, ge=1)
+    """Passes of cross-entropy over the recorded episodes."""
+    imitate_lr: float = setting(1e-3, gt=0)
+    """Adam learning rate of imitation."""
+    curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
+    """Stages over fleet sizes and procedural warehouses (:mod:`agvsim.rl.curriculum`); off by default."""
 
     @property
     def solved_at(self) -> float:
@@ -140,6 +163,30 @@ class TrainConfig:
         """
         check(self)
         check_rewards(self)
+        check_options(self)
+
+
+def check_options(cfg: TrainConfig, where: str | None = None) -> None:
+    """Refuse ``keep``, ``imitate`` and ``curriculum`` settings that cannot run, naming the field."""
+    if cfg.eval_tasks == "own" and not cfg.fixed_tasks:
+        raise ConfigError(
+            ' = "own": a run has its own task set only with fixed_tasks', field="eval_tasks", where=where
+        )
+    if cfg.imitate is not None:
+        from ..actors import actor_names
+
+        names = [n for n in actor_names() if n != "random"]
+        if cfg.imitate not in names:
+            raise ConfigError(
+                f" = {cfg.imitate!r}: expected a planner, one of {', '.join(names)}",
+                field="imitate",
+                where=where,
+            )
+        if cfg.world != "grid":
+            raise ConfigError(
+                f" = {cfg.world!r}: imitation plays the planner in the grid world", field="world", where=where
+            )
+    check_curriculum(cfg, where)
 
 
 REWARD_LIMIT = 1e6
@@ -223,6 +270,7 @@ def load_config(path: str | Path) -> TrainConfig:
         raise ConfigError(f"{path}: invalid TOML: nested too deeply") from None
     cfg = from_dict(TrainConfig, data, str(path))
     check_rewards(cfg, str(path))
+    check_options(cfg, str(path))
     if "minibatches" in data.get("ppo", {}):
         check_minibatches(cfg, str(path))
     return resolve_paths(cfg, path.parent)

@@ -11,6 +11,8 @@ A run folder ``runs/<name>/`` holds:
   explained variance, samples per network, the first minibatch's log-ratio; see
   :func:`agvsim.rl.ppo.update`), also in ``progress.json`` as ``last_update``;
 - ``checkpoint.pt``: the latest checkpoint (weights, optimiser, config, layout, progress, RNG states);
+- ``best.pt`` and ``evals.csv`` (``keep = "best"``): the best policy of the periodic held-out
+  evaluations, and every evaluation (:mod:`agvsim.rl.keep_best`);
 - ``run.lock``: locked while a run writes the folder (:mod:`agvsim.rl.runlock`), so a second run on
   the same folder, fresh or ``--resume``, is refused instead of overwriting the first.
 
@@ -19,6 +21,11 @@ the last ``stable_episodes`` sums of rewards is compared with the threshold; the
 converged at the episode where that rolling mean has been at or above the threshold for
 ``stable_hold`` consecutive episodes. The episode index and the env steps simulated up to it
 are recorded.
+
+Options around PPO, each in a module of its own and off by default (then the run is exactly the
+paper's protocol): ``imitate`` pretrains by behaviour cloning of a planner before the first
+iteration (:mod:`agvsim.rl.imitation`), ``curriculum`` changes fleet and layout between stages
+(:mod:`agvsim.rl.curriculum`), ``keep = "best"`` keeps the best evaluated policy.
 """
 
 from __future__ import annotations
@@ -50,7 +57,10 @@ from .checkpoint import (
     save_checkpoint,
 )
 from .config import TrainConfig, to_dict
+from .curriculum import Curriculum
 from .decisions import collect_decisions
+from .imitation import imitate
+from .keep_best import KeepBest
 from .networks import ActorCritic
 from .physics_pool import PhysicsPool
 from .policy import build_policy
@@ -138,7 +148,11 @@ class Trainer:
             saved = load_checkpoint(checkpoint)
             check_fits(saved["config"], cfg, checkpoint)
             _check_same(saved["config"], cfg, checkpoint)
-            self.layout = _resumed_layout(saved["layout"], saved["config"].layout, cfg.layout, checkpoint)
+            self.layout = (
+                saved["layout"]  # a layout family's draw, not the run's layout
+                if cfg.curriculum.layouts is not None
+                else _resumed_layout(saved["layout"], saved["config"].layout, cfg.layout, checkpoint)
+            )
         elif checkpoint.exists():
             raise ValueError(
                 f"{self.run_dir} already holds a run; pass --resume to continue it or pick another --name"
@@ -161,8 +175,13 @@ class Trainer:
         self._hold = 0
         self.wall = 0.0
         self.last_update: dict[str, float] = {}
+        self.keeper = KeepBest(self) if cfg.keep == "best" else None
+        self.curriculum = Curriculum(cfg, self.layout) if cfg.curriculum.active else None
+        self.imitation: dict | None = None
         if saved is not None:
             self._restore(saved, checkpoint)
+        if self.curriculum is not None:  # the stage's world: the first, or the one a resumed run stopped in
+            self.curriculum.build(self)
 
     # ------------------------------------------------------------------ loop
     @property
@@ -229,6 +248,10 @@ class Trainer:
         writer = tensorboard_writer(
             self.run_dir / "tb", purge_step=self.env_steps + 1 if self.env_steps else None
         )
+        if self.cfg.imitate is not None and self.imitation is None:  # before the first iteration
+            self.imitation = imitate(self)
+            for key in ("loss", "agreement"):
+                writer.add_scalar(f"imitation/{key}", self.imitation[key], 0)
         label = f"train {self.cfg.name}"
         with (
             show_progress(self.cfg.episodes, label, "episodes", progress, completed=self.episodes) as bar,
@@ -240,16 +263,19 @@ class Trainer:
                     self.save()
                     writer.close()
                     raise KeyboardInterrupt
-                start, before = time.perf_counter(), self.env_steps
+                start, before, episodes = time.perf_counter(), self.env_steps, self.episodes
                 stats = self.iterate()
                 self.wall += time.perf_counter() - start
                 iterations += 1
                 self._log(writer, stats)
-                speed = (
-                    (self.env_steps - before) * self.cfg.grid.n_agvs / max(time.perf_counter() - start, 1e-9)
-                )
+                fleet = self.cfg.grid.n_agvs if self.curriculum is None else self.curriculum.fleet
+                speed = (self.env_steps - before) * fleet / max(time.perf_counter() - start, 1e-9)
                 note = f"reward {self._recent_mean():.1f}, {speed:,.0f} agent-steps/s"
                 bar.update(completed=self.episodes, note=note)
+                if self.keeper is not None and self.keeper.due(episodes):
+                    self.keeper.evaluate(writer)
+                if self.curriculum is not None:
+                    self.curriculum.after_iteration(self, self.env_steps - before)
                 if self.iteration % self.cfg.checkpoint_every == 0 or self.done:
                     self.save()
         self.save()
@@ -299,7 +325,24 @@ class Trainer:
             "converged_episode": self.convergence.episode,
             "converged_env_steps": self.convergence.env_steps,
             "last_update": self.last_update,
+            **self._options(lambda option: option.summary()),
         }
+
+    def _options(self, part) -> dict:
+        """``part(option)`` of each option in use (keep best, curriculum), keyed as in checkpoints;
+        with imitation, its statistics. Empty for the paper's protocol, whose files stay as they were."""
+        out = {}
+        if self.keeper is not None:
+            out["keep_best"] = part(self.keeper)
+        if self.curriculum is not None:
+            out["curriculum"] = part(self.curriculum)
+        if self.imitation is not None:
+            out["imitation"] = self.imitation
+        return out
+
+    def eval_setting(self) -> tuple[TrainConfig, Layout]:
+        """The config and layout ``keep = "best"`` evaluates on (a curriculum's last fleet)."""
+        return (self.cfg, self.layout) if self.curriculum is None else self.curriculum.eval_setting()
 
     # ------------------------------------------------------------------ checkpoints
     def state(self) -> dict:
@@ -316,6 +359,7 @@ class Trainer:
             "wall": self.wall,
             "rng": self.rng.bit_generator.state,
             "world_rng": self.core.rng.bit_generator.state,
+            **self._options(lambda option: option.state()),
         }
 
     def save(self) -> Path:
@@ -332,6 +376,10 @@ class Trainer:
         self.rows = data["rows"]
         self.convergence = Convergence(**data["convergence"])
         self._hold, self.wall = data["hold"], data["wall"]
+        for key, option in (("keep_best", self.keeper), ("curriculum", self.curriculum)):
+            if option is not None:
+                option.restore(data[key])
+        self.imitation = data.get("imitation")
 
 
 #: Fields a resumed run may change: how long to train, how often to save, where the folders are
