@@ -12,7 +12,7 @@ checkpoints) runs through the one episode runner on the same seeded episodes (ep
   makespan, sum of costs and its bound over successful episodes only, and their ratio over the
   tasks delivered in every episode (so that a fleet that cannot finish still has one: with 30
   or more AGVs on the paper warehouse, AGVs that finished early park where, together, they cut
-  later AGVs off, and no episode succeeds);
+  later AGVs off, and no episode succeeds unless ``finished="yield"`` makes them make way);
 - **lifelong mode**: throughput (tasks per 1000 steps) and the longest stretch without a
   delivery; with tasks always waiting in lifelong mode, a stretch of ``deadlock_window`` steps
   or more counts as a deadlock.
@@ -109,6 +109,8 @@ class CompareConfig:
     """Prioritised planning is swept up to this fleet size (its replans grow with the fleet)."""
     deadlock_window: int = 250
     seed: int = 0
+    finished: str = "park"
+    """Episode mode: what finished AGVs are (:attr:`~agvsim.grid.GridConfig.finished`)."""
 
 
 @dataclass
@@ -136,7 +138,7 @@ class Timed:
         begin = time.perf_counter()
         out = self.actor.act(obs, mask, view)
         self.seconds += time.perf_counter() - begin
-        self.env_steps += int((~view.frozen.all(axis=1) & (view.t < self.max_steps)).sum())
+        self.env_steps += int((~(view.frozen | view.done).all(axis=1) & (view.t < self.max_steps)).sum())
         return out
 
     @property
@@ -251,13 +253,18 @@ def run_compare(
         for n in cfg.fleets:
             layout.check_fleet(n, "--n-agvs")
             specs = [_planner(p) for p in cfg.planners if fits(p, n)]
-            plan[(layout.name, n)] = (layout, GridConfig(n_agvs=n, max_steps=cfg.max_steps), specs)
+            grid = GridConfig(n_agvs=n, max_steps=cfg.max_steps, finished=cfg.finished)
+            plan[(layout.name, n)] = (layout, grid, specs)
     for path in cfg.checkpoints:
         actor, layout, grid = resolve_actor(checkpoint=path)
         key = (layout.name, grid.n_agvs)
         if key not in plan:
             specs = [_planner(p) for p in cfg.planners if fits(p, grid.n_agvs)]
-            plan[key] = (layout, replace(grid, max_steps=cfg.max_steps, lifelong=False), specs)
+            plan[key] = (
+                layout,
+                replace(grid, max_steps=cfg.max_steps, lifelong=False, finished=cfg.finished),
+                specs,
+            )
         plan[key][2].append((checkpoint_label(path, actor), lambda layout, config, a=actor: a))
     cases = []
     for (lay_name, n), (layout, config, specs) in plan.items():
@@ -344,7 +351,9 @@ def results_markdown(cfg: CompareConfig, cases: Sequence[Case], sweep: Sequence[
     parts = [
         "# Learned routing against classical planners\n",
         f"Written by `agvsim compare`. Episode mode: {cfg.episodes} seeded episodes (seed {cfg.seed}), "
-        f"one task per AGV, at most {cfg.max_steps} steps; makespan and sum of costs over successful "
+        f"one task per AGV, at most {cfg.max_steps} steps"
+        + ("" if cfg.finished == "park" else ", finished AGVs making way (`--finished yield`)")
+        + "; makespan and sum of costs over successful "
         f"episodes only (nan: none succeeded); path length, waits, turns and conflicts are fleet totals. "
         f"Lifelong: one episode of {cfg.lifelong_steps} steps; a deadlock is a stretch of at least "
         f"{cfg.deadlock_window} steps without a delivery. Planning time: wall-clock ms of the actor per "

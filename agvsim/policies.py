@@ -26,8 +26,10 @@ class ShortestPath:
 
     Built from a :class:`~agvsim.layout.Layout` it reads the layout's static distance fields.
     Built from a world (a :class:`~agvsim.grid.GridCore` or the physics core) it routes around
-    the AGVs of each env that stand still: failed, finished, and idle or waiting for an I/O
-    point on their target cell. Their cells are obstacles in per-env fields around them
+    the AGVs of each env that stand still: failed, finished (parked for good), and idle or waiting
+    for an I/O point on their target cell. With ``GridConfig.finished="yield"`` a finished AGV is
+    no obstacle: the planner drives up to it and the world sends it out of the way
+    (:mod:`agvsim.grid.yielding`), as for every actor. Their cells are obstacles in per-env fields around them
     (:class:`~agvsim.grid.routing.EnvDistances`, cached by the set of stopped cells, computed only
     for the targets in use); a target they cut off entirely falls back to the static field. So a
     fleet does not queue for ever behind a broken-down or parked AGV.
@@ -63,7 +65,7 @@ class ShortestPath:
         """
         w = self.world
         resting = (w.phase == IDLE) | w.io_wait
-        stopped = w.frozen | (resting & (w.target == w.pos))
+        stopped = w.frozen | (resting & ~w.done & (w.target == w.pos))  # finished: frozen, or making way
         if self._routes is None:
             self._routes = EnvDistances(self.layout, stopped.shape[0], eager=False)
         for env in np.flatnonzero(stopped.any(axis=1)).tolist():

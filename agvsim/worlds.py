@@ -155,6 +155,11 @@ class FleetView:
         return self._world.config.lifelong
 
     @property
+    def finished(self) -> str:
+        """What finished AGVs are: ``park`` (frozen for good) or ``yield`` (agents that make way)."""
+        return self._world.config.finished
+
+    @property
     def pos(self) -> np.ndarray:
         """Cell of every AGV."""
         return read_only(self._world.pos)

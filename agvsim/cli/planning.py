@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Literal
 
 from ..atomic import check_writable
 from ..metrics import format_metric
@@ -139,6 +140,7 @@ def compare(
     sweep_n_agvs: tuple[int, ...] = (10, 25, 50, 100, 150, 200),
     sweep_steps: int = 1000,
     seed: int = 0,
+    finished: Literal["park", "yield"] = "park",
     out: Path = Path("renders/compare"),
     quiet: bool = False,
     json: bool = False,
@@ -160,6 +162,8 @@ def compare(
         sweep_n_agvs: Fleet sizes of the throughput figure (lifelong); none to skip.
         sweep_steps: Steps per fleet size of the throughput figure.
         seed: Seed of the episodes.
+        finished: Episode mode: finished AGVs park for good (the paper) or yield (make way when a
+            working AGV needs their cell; GridConfig.finished).
         out: Folder to write.
         quiet: No progress lines.
         json: Print the results as JSON instead of the paths written.
@@ -187,6 +191,7 @@ def compare(
         sweep_planners=tuple(p for p in policy if p != "cbs"),
         sweep_steps=sweep_steps,
         seed=seed,
+        finished=finished,
     )
     cases, sweep = run_compare(cfg, log=None if quiet else log)
     paths = write_compare(cfg, cases, sweep, out)

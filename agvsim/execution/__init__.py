@@ -5,7 +5,7 @@ them over the world's task model, in episode and lifelong mode, through events (
 closed points, inserted tasks), as ``--policy`` names:
 
 - :mod:`~agvsim.execution.actors`: ``pibt``, ``prioritised`` (windowed prioritised planning, the
-  lifelong replanner) and ``cbs``;
+  lifelong replanner), ``lacam`` and ``cbs``;
 - :mod:`~agvsim.execution.adg`: ``adg-prioritised`` and ``adg-cbs``, complete plans executed
   through their action-dependency graph, robust to delays;
 - :mod:`~agvsim.execution.base` (what every actor shares), :mod:`~agvsim.execution.replan`
@@ -18,7 +18,7 @@ time a ``--policy`` name is not registered; importing it registers every actor h
 
 from __future__ import annotations
 
-from .actors import PLANNER_ACTORS, CBSActor, PIBTActor, PrioritisedActor
+from .actors import PLANNER_ACTORS, CBSActor, LaCAMActor, PIBTActor, PrioritisedActor
 from .adg import (
     ADG,
     ADG_ACTORS,
@@ -34,7 +34,7 @@ from .adg import (
 )
 from .base import PlannerActor, PlanStats
 from .graphs import BlockedGraph
-from .replan import cbs_paths, holds, plan_key, queue_goals, windowed_plan
+from .replan import cbs_paths, holds, lacam_paths, plan_key, queue_goals, windowed_plan
 
 __all__ = [
     "ADG",
@@ -47,6 +47,7 @@ __all__ = [
     "PLANNER_ACTORS",
     "BlockedGraph",
     "CBSActor",
+    "LaCAMActor",
     "Makespan",
     "MakespanHook",
     "PIBTActor",
@@ -56,6 +57,7 @@ __all__ = [
     "build_adg",
     "cbs_paths",
     "holds",
+    "lacam_paths",
     "is_acyclic",
     "makespan",
     "plan_key",

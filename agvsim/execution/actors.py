@@ -1,4 +1,4 @@
-"""The planner actors ``--policy pibt``, ``prioritised`` and ``cbs``: a move per AGV per world step.
+"""The planner actors ``--policy pibt``, ``prioritised``, ``lacam`` and ``cbs``: a move per AGV per world step.
 
 - ``pibt``: one PIBT step per world step towards each AGV's current target (priorities as in
   PIBT: they grow while an AGV is away from its goal and drop back on arrival; the swap
@@ -11,6 +11,8 @@
   or finishes, when the I/O points change, and when the fleet is off its plan; if no order is
   found in time the step is a PIBT step, so the fleet never stalls on a planning failure. This
   is the one lifelong replanner of the project.
+- ``lacam``: LaCAM to every AGV's current target, as ``cbs`` does below (same queueing, events
+  and fallback), for dense fleets.
 - ``cbs``: conflict-based search (optimal sum of costs) to every AGV's current target, replanned
   on the same events, for small fleets. CBS needs distinct goals, so of the AGVs heading for one
   cell (an output point) the nearest gets it and the others queue before it on their way
@@ -18,9 +20,13 @@
   or queue cells still clash, the plan comes from windowed prioritised planning (and, failing
   that, a PIBT step).
 
-Failed and finished AGVs are obstacles: the planners search a graph without their cells
+Frozen AGVs are obstacles (failed ones; finished ones too unless ``GridConfig.finished`` is
+``"yield"``): the planners search a graph without their cells
 (:class:`~agvsim.execution.graphs.BlockedGraph`) and its distance fields route around them; an
-AGV whose target they cut off waits (or is pushed aside) until the world gives it another.
+AGV whose target they cut off waits (or is pushed aside) until the world gives it another. With
+``finished="yield"`` a finished AGV is an agent like any other, heading for its target (its
+parking cell, or the cell the world sends it to make way, :mod:`agvsim.grid.yielding`): PIBT
+pushes it aside, the planners plan its moves.
 """
 
 from __future__ import annotations
@@ -32,9 +38,9 @@ from ..planners.graph import PlanGraph
 from ..planners.paths import PlanError
 from ..planners.pibt import PIBT
 from .base import PlannerActor
-from .replan import cbs_paths, holds, path_at, plan_key, windowed_plan
+from .replan import cbs_paths, holds, lacam_paths, path_at, plan_key, windowed_plan
 
-__all__ = ["PLANNER_ACTORS", "CBSActor", "PIBTActor", "PrioritisedActor"]
+__all__ = ["PLANNER_ACTORS", "CBSActor", "LaCAMActor", "PIBTActor", "PrioritisedActor"]
 
 
 # ---------------------------------------------------------------------- PIBT
@@ -49,7 +55,10 @@ class PIBTActor(PlannerActor):
     swap operation does harm: with 50 AGVs on the paper warehouse over 5000 steps it locked the
     fleet up in two of three seeds (two-way traffic in a full one-lane corridor by an output
     point), while plain PIBT ran 12 of 12 seeds without a stretch of more than 17 steps without
-    a delivery, at a higher throughput.
+    a delivery, at a higher throughput. With ``GridConfig.finished="yield"`` no AGV keeps its
+    goal for good either (a finished AGV is pushed aside), so the swap is off there too: with 50
+    AGVs on the paper warehouse it cut the sum of costs from 1.89 to 1.66 times the lower bound
+    (development seed 1, 3 episodes; every task done either way).
     """
 
     name = "pibt"
@@ -154,5 +163,26 @@ class CBSActor(PrioritisedActor):
         return super()._plan(state, graph, cells, goals)
 
 
-PLANNER_ACTORS = {"pibt": PIBTActor, "prioritised": PrioritisedActor, "cbs": CBSActor}
+# ---------------------------------------------------------------------- LaCAM
+class LaCAMActor(PrioritisedActor):
+    """LaCAM (:func:`~agvsim.planners.lacam.lacam`) to every AGV's current target (or queue cell),
+    replanned on the same events as CBS; windowed prioritised planning when LaCAM has no answer
+    within ``lacam_time_limit`` or its plan would move a failed AGV. A thin wrapper: the complete
+    solver for dense fleets, at about PIBT's cost per plan."""
+
+    name = "lacam"
+
+    def __init__(self, layout: Layout | None = None, config=None, lacam_time_limit: float = 0.5, **kw):
+        super().__init__(layout, config, **kw)
+        self.lacam_time_limit = lacam_time_limit
+
+    def _plan(self, state, graph, cells, goals):
+        paths = lacam_paths(graph, cells, goals, self.lacam_time_limit, state.rng)
+        if paths is not None:
+            return paths, False  # complete: replanned on events only
+        self.stats.fallback_plans += 1
+        return super()._plan(state, graph, cells, goals)
+
+
+PLANNER_ACTORS = {"pibt": PIBTActor, "prioritised": PrioritisedActor, "cbs": CBSActor, "lacam": LaCAMActor}
 """The planner actors by ``--policy`` name."""

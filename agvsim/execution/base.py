@@ -109,10 +109,16 @@ class PlannerActor:
         raise NotImplementedError
 
     def _pibt(self, view, rng: np.random.Generator) -> PIBT:
-        """A fleet under PIBT for one env: with the swap operation in episode mode, without in
-        lifelong mode (unless ``swap`` says otherwise; see :class:`~agvsim.execution.PIBTActor`)."""
-        swap = not view.lifelong if self.swap is None else self.swap
-        return PIBT(view.layout, view.n_agvs, rng, swap=swap)
+        """A fleet under PIBT for one env (see :meth:`swaps`)."""
+        return PIBT(view.layout, view.n_agvs, rng, swap=self.swaps(view))
+
+    def swaps(self, view) -> bool:
+        """Whether PIBT uses the swap operation: only where AGVs stay at their goals for good, in
+        episode mode with finished AGVs parked (``swap`` overrides; see
+        :class:`~agvsim.execution.PIBTActor`)."""
+        if self.swap is not None:
+            return self.swap
+        return not view.lifelong and getattr(view, "finished", "park") == "park"
 
 
 def _goals(graph: PlanGraph, cells: list[int], targets: list[int], frozen: list[bool]) -> list[int]:

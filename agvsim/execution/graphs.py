@@ -1,6 +1,7 @@
 """The layout's plan graph with the cells of stopped AGVs blocked, as the online planners search it.
 
-Failed and finished AGVs are obstacles: the planners search a :class:`BlockedGraph` without their
+Frozen AGVs (failed ones, and finished ones unless ``GridConfig.finished="yield"`` makes them
+agents that make way) are obstacles: the planners search a :class:`BlockedGraph` without their
 cells, whose distance fields come from the one blocked-routing service
 (:func:`agvsim.grid.routing.blocked_fields`), and :func:`blocked_graphs` keeps one graph per
 blocked set in use (:class:`~agvsim.grid.routing.BlockedCache`).

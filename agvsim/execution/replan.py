@@ -2,7 +2,8 @@
 
 - :func:`windowed_plan`: prioritised planning on the graph with stopped AGVs blocked, conflicts
   resolved for ``window`` steps (``None``: the whole plan), restarts until the time limit;
-- :func:`cbs_paths`: a complete CBS plan, goals made distinct by :func:`queue_goals`;
+- :func:`cbs_paths` and :func:`lacam_paths`: a complete CBS or LaCAM plan, goals made distinct by
+  :func:`queue_goals`;
 - :func:`holds` and :func:`plan_key`: which AGVs stay where their plan ends, and what a plan
   answers (a plan whose key differs from the view's is out of date).
 """
@@ -16,10 +17,11 @@ import numpy as np
 from ..grid.lifecycle import IDLE
 from ..planners.cbs import cbs
 from ..planners.graph import PlanGraph
+from ..planners.lacam import lacam
 from ..planners.paths import PlanError
 from ..planners.prioritised import prioritised_plan
 
-__all__ = ["cbs_paths", "holds", "path_at", "plan_key", "queue_goals", "windowed_plan"]
+__all__ = ["cbs_paths", "holds", "lacam_paths", "path_at", "plan_key", "queue_goals", "windowed_plan"]
 
 
 def windowed_plan(
@@ -70,6 +72,26 @@ def cbs_paths(graph: PlanGraph, cells: list[int], goals: list[int], time_limit: 
         seqs = [[g] for g in queue_goals(graph, cells, goals)]
         result = cbs(graph.layout, cells, seqs, time_limit=time_limit)
     except PlanError:  # e.g. two AGVs heading for the same output point
+        return None
+    if not result.solved:
+        return None
+    paths = list(result.paths)
+    if any(len(p) != 1 for p, c in zip(paths, cells, strict=True) if c in blocked):
+        return None
+    return paths
+
+
+def lacam_paths(
+    graph: PlanGraph, cells: list[int], goals: list[int], time_limit: float, rng: np.random.Generator
+) -> list | None:
+    """A complete LaCAM plan from ``cells`` to ``goals`` (queued with :func:`queue_goals`), or None
+    when LaCAM has no answer in ``time_limit``, queue cells clash, or the plan moves an AGV that
+    ``graph`` blocks (LaCAM searches the layout's own graph, as CBS does)."""
+    blocked = {c for c in cells if graph.succ[c] == (c,)}
+    try:
+        seqs = [[g] for g in queue_goals(graph, cells, goals)]
+        result = lacam(graph.layout, cells, seqs, time_limit=time_limit, rng=rng)
+    except PlanError:
         return None
     if not result.solved:
         return None

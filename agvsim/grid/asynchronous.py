@@ -207,7 +207,7 @@ class AsyncGridCore(GridCore):
         return new_pos, moved, end & self._static_hit, end & self._refused
 
     def _out_of_steps(self) -> np.ndarray:
-        return (self._out_of_decisions() | self.frozen).all(axis=1)
+        return (self._out_of_decisions() | self.settled).all(axis=1)
 
     def _sensed_blocked(self) -> np.ndarray | None:
         p = self.timing.blocked_noise

@@ -23,6 +23,8 @@ Where AGVs go, with failed AGVs and closed points:
   :attr:`~agvsim.layout.Layout.parking_tier`: cells that never cut anything off, then other quiet
   cells, then pick cells, then cells next to an I/O point, each only once every better cell is
   held or cut off; never an I/O cell. An AGV that would finish on an I/O cell parks first.
+- **Finished AGVs** park for good (``frozen``), or with ``GridConfig.finished="yield"`` stay
+  movable agents that make way (:mod:`agvsim.grid.yielding`): done, not frozen, never given a task.
 - **Assignment**: in an env with a failed AGV a task only goes to an AGV that can reach a pick
   cell of its shelf; a task no working AGV can reach stays queued and counts as *blocked*.
 
@@ -113,6 +115,8 @@ class TaskLifecycle:
         heading = (self.phase == PARK) & ~pending
         if self._io_waiting:
             heading |= self.io_wait & ~pending
+        if self._yield:  # finished AGVs making way hold the cell they head for
+            heading |= self.yielding
         held[env_col[heading], self.target[heading]] = True
         if self.park_cost is None:  # large layout: search outwards from each AGV (no [P, cells] table)
             for env, agv in zip(*np.nonzero(pending), strict=True):  # env by env, AGVs in index order
@@ -219,7 +223,7 @@ class TaskLifecycle:
         """Work came (back) into env ``env``: its finished AGVs are available again (un-finished)."""
         if not self.config.lifelong:
             self.done[env] = False
-            self.frozen[env] = self.failed[env]
+            self.frozen[env] = self.failed[env]  # finished AGVs making way go on to their cell
 
     def _retarget_io(self) -> None:
         """AGVs heading to a closed point turn; AGVs waiting for a point go when one is free (below)."""
@@ -288,6 +292,13 @@ class TaskLifecycle:
         cut = ~self.frozen[env] & ~reachable(self.path_distance(env, self.target[env], self.pos[env]))
         if not cut.any():
             return
+        if self._yield:  # a finished AGV cut off from where it was going stays where it is
+            stay = cut & self.done[env]
+            self.target[env, stay] = self.pos[env, stay]
+            self.yielding[env, stay] = False
+            cut &= ~stay
+            if not cut.any():
+                return
         i = np.flatnonzero(cut)
         phase, waiting = self.phase[env, i], self.io_wait[env, i]
         leg = ((phase == LEG1) | (phase == LEG2)) & ~waiting
@@ -308,6 +319,8 @@ class TaskLifecycle:
         goes to an idle AGV that can reach its shelf; a task none can reach waits.
         """
         idle = (self.phase == IDLE) & ~self.frozen
+        if self._yield:  # finished AGVs are not frozen when they make way, but take no task
+            idle &= ~self.done
         if envs is not None:
             idle &= envs[:, None]
         if not _any(idle):
@@ -413,7 +426,8 @@ class TaskLifecycle:
             self.phase[on_io] = PARK
             self._choose_parking(on_io)
         self.done |= fin
-        self.frozen |= fin
+        if not self._yield:  # parked for good; making way, a finished AGV still moves
+            self.frozen |= fin
 
     def _can_take(self, mask: np.ndarray) -> np.ndarray:
         """``[E, N]``: AGVs of ``mask`` that can reach the shelf of some queued task of their env."""
@@ -442,4 +456,6 @@ class TaskLifecycle:
         self._task_start[0][e, i] = self.counters["duty_steps"][e, i]
         self._task_start[1][e, i] = self.counters["turns"][e, i]
         self.phase[e, i] = LEG1
+        if self._yield:
+            self.yielding[e, i] = False
         self._set_leg_target(e, i)

@@ -3,7 +3,8 @@
 A failed AGV is an obstacle for the rest of its episode, so every distance the world routes by
 (pick-cell and I/O choice, parking, nearest-AGV assignment, the path progress reward) must go
 around it in that env; the ``shortest-path`` baseline also routes around AGVs parked on their
-target, and the planner actors plan around failed and finished ones. All of them get their
+target, and the planner actors plan around frozen ones (failed, and finished unless
+``GridConfig.finished="yield"``: then finished AGVs are agents that make way). All of them get their
 fields here:
 
 - :func:`blocked_fields`: the :class:`~agvsim.layout.fields.DistanceFields` of the move table with

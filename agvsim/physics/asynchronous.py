@@ -398,7 +398,7 @@ class AsyncPhysicsCore(PhysicsCore):
         return out_of_decisions(self.decisions, self._active, self.config.max_steps)
 
     def _out_of_steps(self) -> np.ndarray:
-        return np.array([bool((self._out_of_decisions() | self.frozen[0]).all())])
+        return np.array([bool((self._out_of_decisions() | self.settled[0]).all())])
 
     def _observe(self):
         # Cells from the poses at this moment, for every AGV (there is no referee to agree with).

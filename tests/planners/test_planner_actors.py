@@ -33,7 +33,7 @@ def play(name, layout, config, episodes=4, seed=0, hooks=(), trace=False):
 
 
 def test_planners_are_registered_actors():
-    assert set(PLANNERS) == {"pibt", "prioritised", "cbs"} and set(PLANNERS) <= set(actor_names())
+    assert set(PLANNERS) == {"pibt", "prioritised", "cbs", "lacam"} and set(PLANNERS) <= set(actor_names())
 
 
 @pytest.mark.slow
