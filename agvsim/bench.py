@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import platform
 import time
+from dataclasses import replace
 
 import numpy as np
 
@@ -85,8 +86,10 @@ def bench_train(
     method: str = "lstm",
     torch_threads: int = 1,
     epochs: int | None = None,
+    obs: str = "paper",
 ) -> list[dict]:
-    """Time ``iterations`` training iterations per fleet size in ``n_agvs`` after one warm-up iteration."""
+    """Time ``iterations`` training iterations per fleet size in ``n_agvs`` after one warm-up iteration
+    (``obs``: the paper's observation and network, or the fleet-scale ``local`` ones)."""
     import tempfile
 
     from .rl import Trainer
@@ -94,7 +97,10 @@ def bench_train(
     rows = []
     for n in n_agvs:
         with tempfile.TemporaryDirectory() as tmp:
-            trainer = Trainer(_bench_config("bench", method, n_envs, tmp, torch_threads, n, epochs))
+            cfg = _bench_config("bench", method, n_envs, tmp, torch_threads, n, epochs)
+            if obs != "paper":  # the paper's rows stay as they were (no obs key)
+                cfg = replace(cfg, grid=replace(cfg.grid, obs=obs))
+            trainer = Trainer(cfg)
             trainer.iterate()  # warm-up
             before, start = trainer.env_steps, time.perf_counter()
             for _ in range(iterations):
@@ -112,16 +118,58 @@ def bench_train(
                     "env_steps_per_s": (trainer.env_steps - before) / elapsed,
                     "s_per_iteration": elapsed / iterations,
                 }
+                | ({} if obs == "paper" else {"obs": obs})
             )
     return rows
+
+
+def bench_policy_step(wall_seconds: float, seed: int = 0, n: int = 200, window: int = 11) -> list[dict]:
+    """The fleet-scale policy per fleet step on one core: ``local observation`` (every AGV's window
+    and scalars) and ``local policy step`` (encode the new observations, the LSTM over the last 5,
+    the heads, the greedy move) for ``n`` AGVs, lifelong, on the large warehouse of ``pibt step``
+    (:mod:`agvsim.planners.bench`). A fresh network: its speed does not depend on its weights."""
+    import torch
+
+    from .planners.bench import LARGE, _row
+    from .rl import TrainConfig
+    from .rl.policy import build_policy
+    from .rl.ppo import PolicyStep
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        layout = Layout.from_config(LARGE)
+        grid = GridConfig(n_agvs=n, max_steps=100_000, lifelong=True, obs="local", obs_window=window)
+        cfg = TrainConfig(grid=grid)
+        core = GridCore(layout, grid)
+        obs, mask = core.reset(seed=seed)
+        policy = PolicyStep(build_policy(cfg).eval(), cfg.window)
+        policy.start(obs)
+        observe_ms, act_ms, begin = [], [], time.perf_counter()
+        while time.perf_counter() - begin < wall_seconds or len(act_ms) < 10:
+            t0 = time.perf_counter()
+            actions = policy(mask, greedy=True)[1]
+            acting = time.perf_counter() - t0
+            result = core.step(actions)
+            t0 = time.perf_counter()
+            core.observe()  # what the step just computed, timed on its own
+            observe_ms.append(1e3 * (time.perf_counter() - t0))
+            t0 = time.perf_counter()
+            policy.push(result.obs)
+            act_ms.append(1e3 * (acting + time.perf_counter() - t0))
+            mask = result.mask
+    finally:
+        torch.set_num_threads(threads)
+    return [
+        _row("local observation", layout, n, "step", observe_ms),
+        _row("local policy step", layout, n, "step", act_ms),
+    ]
 
 
 def _bench_config(
     name: str, method: str, n_envs: int, runs_dir: str, torch_threads: int, n_agvs: int, epochs
 ):
     """The default training config the speed measurements time (``epochs`` overrides PPO's)."""
-    from dataclasses import replace
-
     from .rl import PPOConfig, TrainConfig
 
     ppo = PPOConfig() if epochs is None else replace(PPOConfig(), epochs=epochs)

@@ -16,6 +16,11 @@ State of one AGV at time t, as the paper describes it and the README makes preci
 The grid world and the physics world both call :func:`observe` with the AGVs' cells and an
 occupancy grid (physics derives both from continuous poses), so there is one implementation.
 The action mask is ``1 - info_o`` for the four moves, with waiting always allowed.
+
+``GridConfig.obs`` chooses between this observation (``paper``, the default) and the
+fleet-size- and layout-independent window of :mod:`agvsim.observation_local` (``local``):
+:func:`make_observer` builds either behind the same :meth:`~Observer.observe` call, and
+:func:`spec_for` gives the layout a network splits its input on, from the config alone.
 """
 
 from __future__ import annotations
@@ -58,8 +63,66 @@ class ObservationSpec:
         return cls(n_neighbours=max(1, min(n_agvs - 1, max_neighbours)))
 
 
+def blocked_moves(nxt: np.ndarray, occupied: np.ndarray, sensed: np.ndarray | None) -> np.ndarray:
+    """``[E, N, 4]`` bool: the four moves of each AGV blocked by an AGV (``occupied`` ``[E, cells]``
+    at the cell ``nxt`` ``[E, N, 5]`` each move leads to; a refused move leads back to the AGV's
+    own, occupied cell) or by ``sensed``: the action mask's one rule, whatever the observation."""
+    offset = (np.arange(nxt.shape[0]) * occupied.shape[1])[:, None, None]
+    blocked = occupied.reshape(-1)[nxt[..., 1:] + offset]
+    if sensed is not None:
+        blocked |= sensed
+    return blocked
+
+
+def spec_for(config):
+    """The observation layout of a grid config (``obs``, ``obs_window``, fleet, ``max_neighbours``)."""
+    if getattr(config, "obs", "paper") == "local":
+        from .observation_local import LocalSpec
+
+        return LocalSpec(config.obs_window)
+    return ObservationSpec.for_fleet(config.n_agvs, config.max_neighbours)
+
+
+def make_observer(layout: Layout, config):
+    """The observer ``config.obs`` names for ``layout`` (``config`` a :class:`~agvsim.grid.GridConfig`)."""
+    if getattr(config, "obs", "paper") == "local":
+        from .observation_local import LocalObserver
+
+        return LocalObserver(layout, config.obs_window)
+    return Observer(layout, config.n_agvs, config.max_neighbours)
+
+
 #: Layouts up to this many cells get a dense cell-to-cell distance table (16 MiB at most).
 DENSE_TABLE_CELLS = 2048
+
+
+class Euclidean:
+    """Straight-line distances between the cells of one layout, in grid diagonals: ``info_d`` and
+    ``info_s`` here, and the ``r_g`` progress of ``GridConfig.progress = "euclidean"`` (whatever
+    the observation, so both observers carry one)."""
+
+    def __init__(self, layout: Layout):
+        self.diag = float(np.hypot(layout.height - 1, layout.width - 1)) or 1.0
+        self.unit = (layout.coords / self.diag).astype(np.float32)  # coordinates in diagonals
+        self._row, self._col = self.unit[:, 0].copy(), self.unit[:, 1].copy()
+        self.n_cells = layout.n_cells
+        self.table = None  # flat [n_cells * n_cells] distances, or None for large layouts
+        if layout.n_cells <= DENSE_TABLE_CELLS:  # one gather instead of a subtract-square-sqrt
+            cells = np.arange(layout.n_cells)
+            self.table = self._compute(cells[:, None], cells[None, :]).reshape(-1)
+
+    def _compute(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        # Per axis rather than a sum over a trailing axis of 2: the same float32 values, several
+        # times faster for the fleet's all-pairs distances (O(N^2) a step for large fleets).
+        dr = self._row[a] - self._row[b]
+        dc = self._col[a] - self._col[b]
+        return np.sqrt(dr * dr + dc * dc)
+
+    def __call__(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """Euclidean distance between cells ``a`` and ``b`` (broadcast), in grid diagonals."""
+        if self.table is not None:
+            return self.table[a * self.n_cells + b]
+        return self._compute(a, b)
 
 
 class Observer:
@@ -73,42 +136,23 @@ class Observer:
         self._o, self._d, self._s = slices["info_o"], slices["info_d"], slices["info_s"]
         extent = np.array([max(layout.height - 1, 1), max(layout.width - 1, 1)], dtype=np.float64)
         self.scaled = (layout.coords / extent).astype(np.float32)  # for info_p
-        self.diag = float(np.hypot(layout.height - 1, layout.width - 1)) or 1.0
-        self.unit = (layout.coords / self.diag).astype(np.float32)  # coordinates in diagonals
-        self._row, self._col = self.unit[:, 0].copy(), self.unit[:, 1].copy()
-        self.n_cells = layout.n_cells
-        self.table = None  # flat [n_cells * n_cells] distances, or None for large layouts
-        if layout.n_cells <= DENSE_TABLE_CELLS:  # one gather instead of a subtract-square-sqrt
-            cells = np.arange(layout.n_cells)
-            self.table = self._compute(cells[:, None], cells[None, :]).reshape(-1)
+        self.distances = Euclidean(layout)
+        """Euclidean distance between cells ``a`` and ``b`` (broadcast), in grid diagonals."""
         self.next_cell = layout.next_cell
         n = n_agvs
         # Column indices of "every other AGV" for each AGV: row i is 0..n-1 without i.
         skip = np.arange(max(n - 1, 0))[None, :]
         self.others = skip + (skip >= np.arange(n)[:, None])
         self.sorted_neighbours = n - 1 > self.spec.n_neighbours
-        self._offset = None
-
-    def _offsets(self, n_envs: int) -> np.ndarray:
-        if self._offset is None or len(self._offset) != n_envs:
-            self._offset = np.arange(n_envs)[:, None, None] * self.n_cells
-        return self._offset
-
-    def _compute(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        # Per axis rather than a sum over a trailing axis of 2: the same float32 values, several
-        # times faster for the fleet's all-pairs distances (O(N^2) a step for large fleets).
-        dr = self._row[a] - self._row[b]
-        dc = self._col[a] - self._col[b]
-        return np.sqrt(dr * dr + dc * dc)
-
-    def distances(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        """Euclidean distance between cells ``a`` and ``b`` (broadcast), in grid diagonals."""
-        if self.table is not None:
-            return self.table[a * self.n_cells + b]
-        return self._compute(a, b)
 
     def observe(
-        self, pos: np.ndarray, target: np.ndarray, occupied: np.ndarray, sensed: np.ndarray | None = None
+        self,
+        pos: np.ndarray,
+        target: np.ndarray,
+        occupied: np.ndarray,
+        sensed: np.ndarray | None = None,
+        heading: np.ndarray | None = None,
+        phase: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Observations ``[E, N, dim]`` float32 and action masks ``[E, N, 5]`` int8 (fresh arrays).
 
@@ -118,16 +162,15 @@ class Observer:
                 a blocked move leads back to its own cell, which is how it shows up as blocked).
             sensed: optional ``[E, N, 4]`` bool, more blocked directions from sensors (the physics
                 world's rangefinders and contacts); OR-ed into ``info_o`` and the masks.
+            heading, phase: each AGV's last move and task phase; the paper's observation has
+                neither (the local one reads them), so they are ignored here.
         """
         n_envs, n = pos.shape
         obs = np.empty((n_envs, n, self.spec.dim), dtype=np.float32)
         obs[..., 0:2] = self.scaled[pos]
         obs[..., 2:4] = self.scaled[target]
         nxt = self.next_cell[pos]  # [E, N, 5]
-        offset = self._offsets(n_envs)
-        blocked = occupied.reshape(-1)[nxt[..., 1:] + offset]  # [E, N, 4]
-        if sensed is not None:
-            blocked |= sensed
+        blocked = blocked_moves(nxt, occupied, sensed)  # [E, N, 4]
         obs[..., self._o] = blocked
         obs[..., self._d] = self.distances(nxt, target[..., None])
         if n == 1:

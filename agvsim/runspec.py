@@ -6,7 +6,9 @@ flags with :func:`resolve_run` once. A ``--policy`` runs on the layout and grid 
 give. A ``--checkpoint`` brings its own: the layout it was trained on (embedded in the file), its
 fleet size, episode length and mode. A flag that would change those is refused in one line that
 says what the checkpoint was trained on and what to pass instead, never dropped in silence;
-giving the checkpoint's own value, or leaving the flag out, is fine.
+giving the checkpoint's own value, or leaving the flag out, is fine. A checkpoint of the
+``local`` observation (``GridConfig.obs``) has no fleet-size or layout dimension: those flags
+move it to another layout, fleet, episode length or lifelong mode (:func:`move_checkpoint`).
 
 To tell "left out" from "given the default value on purpose" (``--n-agvs 5`` on a 10-AGV
 checkpoint must be refused, too), commands declare those flags' defaults with :func:`default`:
@@ -19,7 +21,7 @@ actor travels in the spec, so nothing below loads it again.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from .actors import resolve_actor
@@ -112,6 +114,24 @@ def check_checkpoint_flags(
         raise RunSpecError(f"{flag} {value}: {said}; leave {flag} out or pass {flag} {own}")
 
 
+def move_checkpoint(
+    layout: Layout, config: GridConfig, given_layout=None, **given
+) -> tuple[Layout, GridConfig]:
+    """The layout and grid config a ``local``-observation checkpoint plays with the flags given:
+    its observation has no fleet-size or layout dimension, so ``--layout``, ``--n-agvs``,
+    ``--max-steps`` and ``--lifelong`` take it anywhere (a flag left out keeps its own value)."""
+    if given_layout is not None and not is_default(given_layout):
+        layout = given_layout if isinstance(given_layout, Layout) else resolve_layout(str(given_layout))
+    changes = {
+        name: (bool(value) if isinstance(getattr(config, name), bool) else int(value))
+        for name, value in given.items()
+        if value is not None and value is not False and not is_default(value)
+    }
+    config = replace(config, **changes)
+    layout.check_fleet(config.n_agvs, "--n-agvs")
+    return layout, config
+
+
 def resolve_run(
     *,
     policy: str | None = None,
@@ -133,9 +153,14 @@ def resolve_run(
     """
     if checkpoint is not None:
         actor, lay, config = resolve_actor(checkpoint=checkpoint, greedy=greedy)
-        check_checkpoint_flags(
-            checkpoint, lay, config, layout, n_agvs=n_agvs, max_steps=max_steps, lifelong=lifelong
-        )
+        if config.obs == "local":  # runs any layout and fleet: the flags move it there
+            lay, config = move_checkpoint(
+                lay, config, layout, n_agvs=n_agvs, max_steps=max_steps, lifelong=lifelong
+            )
+        else:
+            check_checkpoint_flags(
+                checkpoint, lay, config, layout, n_agvs=n_agvs, max_steps=max_steps, lifelong=lifelong
+            )
         return RunSpec(lay, config, world, int(seed), actor, None, Path(checkpoint))
     base = GridConfig()
     config = GridConfig(
@@ -149,4 +174,12 @@ def resolve_run(
     return RunSpec(lay, config, world, int(seed), actor, name, None)
 
 
-__all__ = ["RunSpec", "RunSpecError", "check_checkpoint_flags", "default", "is_default", "resolve_run"]
+__all__ = [
+    "RunSpec",
+    "RunSpecError",
+    "check_checkpoint_flags",
+    "default",
+    "is_default",
+    "move_checkpoint",
+    "resolve_run",
+]

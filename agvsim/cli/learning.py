@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 from typing import Literal
 
@@ -143,6 +144,7 @@ def evaluate(
         actor = wrap(actor)
     if checkpoint is not None:
         cfg, net = spec.actor.cfg, spec.actor.net  # the checkpoint, loaded once by the run spec
+        cfg = dataclasses.replace(cfg, grid=grid)  # a local-observation one may have moved
         task_seed = (cfg.seed if cfg.world_seed is None else cfg.world_seed) if fixed else None
         runs = evaluate_policy(
             cfg, net, episodes=episodes, seed=seed, task_seed=task_seed, layout=lay, world=world, wrap=wrap
@@ -231,6 +233,7 @@ def bench_train(
     method: Literal["lstm", "mlp"] = "lstm",
     torch_threads: int = 1,
     epochs: int | None = None,
+    obs: Literal["paper", "local"] = "paper",
     profile: bool = False,
     json: bool = False,
 ) -> None:
@@ -243,6 +246,7 @@ def bench_train(
         method: lstm (the paper's) or mlp.
         torch_threads: Threads for torch.
         epochs: PPO epochs per iteration (default: the PPOConfig default).
+        obs: paper (the paper's observation and network) or local (the fleet-scale window and CNN).
         profile: Instead, where an iteration's CPU time goes (world step, forward, backward, optimiser, ...).
         json: Print JSON (with the machine) instead of a table.
     """
@@ -262,7 +266,7 @@ def bench_train(
             title = f"agvsim bench train --profile ({method}, {n} AGVs, {n_envs} envs, CPU time)"
             print_bench("train-profile", title, [{"n_agvs": n, **r} for r in rows], columns, json)
         return
-    rows = run(n_agvs, iterations, n_envs, method, torch_threads, epochs)
+    rows = run(n_agvs, iterations, n_envs, method, torch_threads, epochs, obs)
     columns = {
         "n_agvs": lambda r: str(r["n_agvs"]),
         "agent-steps/s": lambda r: f"{r['agent_steps_per_s']:,.0f}",
@@ -272,6 +276,8 @@ def bench_train(
     title = (
         f"agvsim bench train ({method}, {n_envs} envs, {rows[0]['epochs']} epochs, {torch_threads} thread(s))"
     )
+    if obs != "paper":
+        title = title.replace(f"({method},", f"({method}, {obs} observation,")
     print_bench("train", title, rows, columns, json)
 
 

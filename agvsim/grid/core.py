@@ -49,7 +49,7 @@ import numpy as np
 from ..layout import Layout
 from ..metrics import COUNTERS, summarise
 from ..moves import N_MOVES, QUARTER_TURNS, Move
-from ..observation import Observer
+from ..observation import make_observer
 from ..reward import TERMS, as_dict, reward_terms, total
 from ..seeding import EnvGenerators
 from ..tasks import INBOUND, OUTBOUND, TaskBatch, TaskError, TaskGenerator
@@ -58,7 +58,6 @@ from .config import GridConfig
 from .lifecycle import IDLE, LEG1, LEG2, PARK, PHASES, TIER_COST, TaskLifecycle, any_true
 from .queue import TaskQueue
 from .routing import EnvDistances
-from .yielding import YieldRule
 
 _WAIT = int(Move.WAIT)  # a plain int: comparing arrays with an IntEnum member is slow
 _NO_ENVS = np.zeros(0, dtype=np.int64)
@@ -71,7 +70,7 @@ class EventError(ValueError):
     the event, the env and the bad value."""
 
 
-class GridCore(TaskLifecycle, YieldRule):
+class GridCore(TaskLifecycle):
     """Batched grid world. See the module docstring for the rules; a :class:`~agvsim.worlds.World`."""
 
     simulated = False
@@ -89,7 +88,7 @@ class GridCore(TaskLifecycle, YieldRule):
         layout.check_fleet(n)
         self.start_cells = layout.start_cells
         self.tasks = TaskGenerator(layout, config.tasks, n, config.max_steps)  # bad task settings fail here
-        self.observer = Observer(layout, n, config.max_neighbours)
+        self.observer = make_observer(layout, config)  # config.obs: the paper's, or local
         self.spec = self.observer.spec
         # Parking candidates: every cell an AGV may wait on, best tier first (Layout.parking_tier);
         # the tier penalty keeps the worse ones for when the better cells are held or cut off.
@@ -128,10 +127,7 @@ class GridCore(TaskLifecycle, YieldRule):
         self.phase = np.zeros(shape, dtype=np.int8)
         self.failed = np.zeros(shape, dtype=bool)
         self.done = np.zeros(shape, dtype=bool)
-        self.frozen = np.zeros(shape, dtype=bool)  # AGVs that never move: failed | done (finished="park")
-        self._yield = config.finished == "yield"
-        self.yielding = np.zeros(shape, dtype=bool)
-        """Finished AGVs driving out of a working AGV's way (``finished="yield"``, :mod:`.yielding`)."""
+        self.frozen = np.zeros(shape, dtype=bool)  # failed | done, kept up to date
         self.io_wait = np.zeros(shape, dtype=bool)
         """AGVs on an I/O leg waiting for a point of its role (none open and reachable, or the free
         ones are serving others): they wait at a parking cell, see :mod:`agvsim.grid.lifecycle`."""
@@ -224,7 +220,6 @@ class GridCore(TaskLifecycle, YieldRule):
             self.failed[envs] = False
             self.done[envs] = False
             self.frozen[envs] = False
-            self.yielding[envs] = False
             self.io_wait[envs] = False
             self.io_wait_steps[envs] = 0
             self.last_io[envs] = -1
@@ -251,7 +246,7 @@ class GridCore(TaskLifecycle, YieldRule):
         """Copy the whole state of env ``envs[0]`` (and its generator) into the other envs of ``envs``."""
         src, dst = envs[0], envs[1:]
         per_env = [self.pos, self.target, self.target_io, self.phase, self.failed, self.done, self.frozen]
-        per_env += [self.yielding, self.io_wait, self.io_wait_steps, self.last_io, self.ended]
+        per_env += [self.io_wait, self.io_wait_steps, self.last_io, self.ended]
         per_env += [self.last_dir, self.t, self.io_open, *self.task.values()]
         per_env += [
             getattr(self.queue, name) for name in ("valid", "kind", "shelf", "io", "release", "task_id")
@@ -318,9 +313,6 @@ class GridCore(TaskLifecycle, YieldRule):
         if _any(reached) or _any(parked):
             self._advance(reached, parked)
         self._assign()
-        if self._yield:
-            self._yield_arrived()
-            self._make_way()
         events = StepEvents(
             task_done=delivered,
             conflict=refused,
@@ -330,7 +322,7 @@ class GridCore(TaskLifecycle, YieldRule):
             refused=refused_any,
         )
 
-        agent_done = self.settled
+        agent_done = self.frozen.copy()
         terminated = agent_done.all(axis=1)
         truncated = self._out_of_steps() & ~terminated
         ended = terminated | truncated
@@ -371,15 +363,6 @@ class GridCore(TaskLifecycle, YieldRule):
     def _out_of_steps(self) -> np.ndarray:
         """``[E]`` envs whose episode has used its ``max_steps``."""
         return self.t >= self.config.max_steps
-
-    @property
-    def settled(self) -> np.ndarray:
-        """``[E, N]`` AGVs whose part of the episode is over: finished or failed (a fresh array).
-
-        The same as ``frozen`` when finished AGVs park for good; with ``finished="yield"`` a
-        finished AGV is settled but not frozen: it still moves to make way.
-        """
-        return (self.done | self.failed) if self._yield else self.frozen.copy()
 
     @property
     def view(self) -> FleetView:
@@ -475,7 +458,6 @@ class GridCore(TaskLifecycle, YieldRule):
         self.failed[env, agv] = True
         self.frozen[env, agv] = True
         self.done[env, agv] = False
-        self.yielding[env, agv] = False
         if self.last_events is not None:  # the step it follows reports it (StepEvents)
             self.last_events.failed[env, agv] = True
             self.last_events.finished[env, agv] = False
@@ -627,7 +609,9 @@ class GridCore(TaskLifecycle, YieldRule):
         """Observations and masks with the AGVs on ``pos`` (default: their cells, ``self.pos``)."""
         occupied = (self.occupant >= 0).reshape(self.n_envs, -1)
         pos = self.pos if pos is None else pos
-        obs, mask = self.observer.observe(pos, self.target, occupied, self._sensed_blocked())
+        obs, mask = self.observer.observe(
+            pos, self.target, occupied, self._sensed_blocked(), heading=self.last_dir, phase=self.phase
+        )
         frozen = self.frozen
         if _any(frozen):
             mask[frozen] = (1, 0, 0, 0, 0)

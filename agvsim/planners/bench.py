@@ -12,6 +12,8 @@ Four cases, each timed for about ``wall_seconds``:
 - ``pibt actor`` and ``prioritised actor``: the actors of :mod:`agvsim.execution` in the
   grid world, lifelong, 50 AGVs on the paper warehouse: planning time per fleet step, replans
   and fallbacks included.
+- ``local observation`` and ``local policy step``: the fleet-scale learned policy for 200 AGVs on
+  the ``pibt step`` warehouse, one core, per fleet step (:func:`agvsim.bench.bench_policy_step`).
 """
 
 from __future__ import annotations
@@ -96,9 +98,12 @@ def bench_actor(name: str, wall_seconds: float, seed: int = 0, n: int = 50) -> d
 
 def bench_plan(wall_seconds: float = 2.0, seed: int = 0) -> list[dict]:
     """Every case of the module docstring, about ``wall_seconds`` each."""
+    from ..bench import bench_policy_step  # torch, only when asked
+
     return [
         bench_pibt_step(wall_seconds, seed),
         bench_solver("prioritised", wall_seconds, seed),
         bench_actor("pibt", wall_seconds, seed),
         bench_actor("prioritised", wall_seconds, seed),
+        *bench_policy_step(wall_seconds, seed),
     ]

@@ -23,7 +23,7 @@ from ..layout import Layout
 from ..seeding import RowGenerators
 from .config import TrainConfig
 from .networks import ActorCritic
-from .policy import TrainedPolicy, load_trained
+from .policy import TrainedPolicy, fleet_free, load_trained
 from .ppo import PolicyStep
 
 
@@ -50,14 +50,15 @@ class CheckpointActor:
         return cls(cfg, net, layout, greedy, name=f"{Path(checkpoint)} ({cfg.method}, {mode})")
 
     def reset(self, view, rngs: list[np.random.Generator]) -> None:
-        if view.n_agvs != self.cfg.grid.n_agvs:
-            raise ValueError(
-                f"{self.name}: trained for {self.cfg.grid.n_agvs} AGVs, the world has {view.n_agvs}"
-            )
-        if view.layout is not self.layout and view.layout != self.layout:
-            raise ValueError(
-                f"{self.name}: trained on layout '{self.layout.name}', the world is '{view.layout.name}'"
-            )
+        if not fleet_free(self.cfg):  # the local observation runs any layout and fleet
+            if view.n_agvs != self.cfg.grid.n_agvs:
+                raise ValueError(
+                    f"{self.name}: trained for {self.cfg.grid.n_agvs} AGVs, the world has {view.n_agvs}"
+                )
+            if view.layout is not self.layout and view.layout != self.layout:
+                raise ValueError(
+                    f"{self.name}: trained on layout '{self.layout.name}', the world is '{view.layout.name}'"
+                )
         self._draw = RowGenerators(rngs)
         self._started = False
 

@@ -3,9 +3,12 @@
 Training, the physics worker processes, evaluation and the checkpoint actor all build the same
 :class:`~agvsim.rl.networks.ActorCritic` for a :class:`~agvsim.rl.config.TrainConfig`, so it is
 built here, one floor below all of them (no module of ``rl`` imports the trainer to get a
-network). The observation layout the network splits its input on depends only on the fleet size
-and ``max_neighbours`` (:meth:`ObservationSpec.for_fleet`), so it is computed from the config,
-never read off a world built for the purpose.
+network). The observation layout the network splits its input on depends only on the grid config
+(the paper's: fleet size and ``max_neighbours``, :meth:`ObservationSpec.for_fleet`; the local one:
+its window, :class:`~agvsim.observation_local.LocalSpec`), so it is computed from the config,
+never read off a world built for the purpose. ``grid.obs`` picks the network: the paper's
+:class:`~agvsim.rl.networks.ActorCritic` or the fleet-scale
+:class:`~agvsim.rl.local_net.LocalActorCritic`.
 
 A checkpoint is loaded once per process (:func:`load_trained` keeps what it read, keyed by the
 file's path, size and modification time): a command that resolves its actor once and then plays
@@ -20,20 +23,36 @@ from typing import NamedTuple
 
 from ..grid import GridConfig
 from ..layout import Layout
-from ..observation import ObservationSpec
+from ..observation import ObservationSpec, spec_for
+from ..observation_local import LocalSpec
 from .checkpoint import load_checkpoint, load_weights
 from .config import TrainConfig
+from .local_net import LocalActorCritic
 from .networks import ActorCritic
 
 
-def observation_spec(grid: GridConfig) -> ObservationSpec:
-    """Where each observation part sits for ``grid``'s fleet: what any world of ``grid`` observes."""
-    return ObservationSpec.for_fleet(grid.n_agvs, grid.max_neighbours)
+def observation_spec(grid: GridConfig) -> ObservationSpec | LocalSpec:
+    """Where each observation part sits for ``grid``: what any world of ``grid`` observes."""
+    return spec_for(grid)
 
 
-def build_policy(cfg: TrainConfig, spec: ObservationSpec | None = None) -> ActorCritic:
+def fleet_free(cfg: TrainConfig) -> bool:
+    """Whether a policy of ``cfg`` runs on any layout and fleet size (the ``local`` observation)."""
+    return cfg.grid.obs == "local"
+
+
+def build_policy(
+    cfg: TrainConfig, spec: ObservationSpec | LocalSpec | None = None
+) -> ActorCritic | LocalActorCritic:
     """The fresh (seeded) actor-critic of ``cfg``, for observations laid out as ``spec``
     (default: :func:`observation_spec` of ``cfg.grid``)."""
+    if fleet_free(cfg):
+        return LocalActorCritic(
+            observation_spec(cfg.grid) if spec is None else spec,
+            recurrent=cfg.method == "lstm",
+            hidden=cfg.hidden,
+            seed=cfg.seed,
+        )
     return ActorCritic(
         observation_spec(cfg.grid) if spec is None else spec,
         cfg.grid.n_agvs,
@@ -48,7 +67,7 @@ class TrainedPolicy(NamedTuple):
     """What a checkpoint holds for acting: its config, its network (in eval mode) and its layout."""
 
     cfg: TrainConfig
-    net: ActorCritic
+    net: ActorCritic | LocalActorCritic
     layout: Layout
 
 
@@ -80,4 +99,4 @@ def load_trained(checkpoint: str | Path) -> TrainedPolicy:
     return trained
 
 
-__all__ = ["TrainedPolicy", "build_policy", "load_trained", "observation_spec"]
+__all__ = ["TrainedPolicy", "build_policy", "fleet_free", "load_trained", "observation_spec"]

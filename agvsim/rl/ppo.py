@@ -85,27 +85,51 @@ class PolicyStep:
     which keeps log-probabilities and values) and the checkpoint actor
     (:class:`agvsim.rl.actor.CheckpointActor`) both step through it. ``start`` begins episodes
     (every window slot holds the first observation), ``push`` adds the observation after a step.
+
+    A network with ``step_features`` and ``from_steps`` (the fleet-scale
+    :class:`~agvsim.rl.local_net.LocalActorCritic`) has each observation encoded once, when it
+    arrives, and the window holds those features; ``window`` then keeps the newest observation
+    only (what the collectors store, ``w[..., -1]``).
     """
 
     def __init__(self, net: ActorCritic, window_len: int):
         self.net, self.length = net, window_len
         self.window: ObservationWindow | None = None
+        self.encodes = hasattr(net, "step_features")
+        self.encoded: ObservationWindow | None = None  # windows of step features (encoding nets)
 
     def start(self, obs: np.ndarray) -> None:
         """Begin episodes in every env with their first observations ``[E, N, dim]``."""
-        self.window = ObservationWindow(obs.shape[0], obs.shape[1], self.length, obs.shape[-1])
+        length = self.length
+        if self.encodes:
+            feats = self._encode(obs)
+            self.encoded = ObservationWindow(obs.shape[0], obs.shape[1], length, feats.shape[-1])
+            self.encoded.start(feats)
+            length = 1
+        self.window = ObservationWindow(obs.shape[0], obs.shape[1], length, obs.shape[-1])
         self.window.start(obs)
 
     def push(self, obs: np.ndarray, agents: np.ndarray | None = None) -> None:
         """The observations after a step (of the AGVs in mask ``agents`` only, if given)."""
+        if self.encodes:
+            self.encoded.push(self._encode(obs), agents)
         self.window.push(obs, agents)
+
+    @torch.no_grad()
+    def _encode(self, obs: np.ndarray) -> np.ndarray:
+        return self.net.step_features(torch.from_numpy(obs)).numpy()
 
     @torch.no_grad()
     def forward(self, mask: np.ndarray) -> tuple[np.ndarray, torch.Tensor, torch.Tensor]:
         """``(window, masked logits [E, N, 5], value)`` of the current window: the one forward pass
         of acting, shared by :meth:`__call__` and a collision shield's move preferences."""
         w = self.window.current()
-        logits, value = self.net(torch.from_numpy(w), torch.from_numpy(mask))
+        if self.encodes:
+            logits, value = self.net.from_steps(
+                torch.from_numpy(self.encoded.current()), torch.from_numpy(mask)
+            )
+        else:
+            logits, value = self.net(torch.from_numpy(w), torch.from_numpy(mask))
         return w, logits, value
 
     @torch.no_grad()

@@ -183,3 +183,33 @@ def test_a_policy_runs_on_the_flags(capsys):
     assert main(["rollout", "--policy", "random", "--layout", "small", "--n-agvs", "2", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert (out["layout"], out["n_agvs"], out["max_steps"]) == ("small", 2, 50)
+
+
+@pytest.fixture(scope="module")
+def local_checkpoint(tmp_path_factory) -> Path:
+    """The smallest run of the ``local`` observation (one network for any layout and fleet)."""
+    from agvsim.grid import GridConfig
+    from agvsim.rl import TrainConfig, Trainer
+
+    runs = tmp_path_factory.mktemp("local")
+    grid = GridConfig(n_agvs=2, max_steps=4, obs="local", obs_window=5)
+    cfg = TrainConfig(name="t", layout="paper", n_envs=2, episodes=2, runs_dir=str(runs), grid=grid)
+    Trainer(cfg).run()
+    return runs / "t" / "checkpoint.pt"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("command", ["evaluate", "rollout"])  # validate and render: the same run spec
+def test_a_local_observation_checkpoint_takes_every_run_spec_flag(capsys, local_checkpoint, command):
+    """Its network has no layout or fleet dimension: the run-spec flags move it instead of being refused."""
+    fn = dict(_commands())[command]
+    given = [f for f in sorted(RUN_SPEC) if f in inspect.signature(fn).parameters]
+    flags = [arg for f in given for arg in ("--" + f.replace("_", "-"), *RUN_SPEC[f])]
+    assert (
+        main(
+            [command, "--checkpoint", str(local_checkpoint), *CHECKPOINT_COMMANDS[command], *flags, "--json"]
+        )
+        == 0
+    )
+    out = json.loads(capsys.readouterr().out)
+    assert out["n_agvs"] == 20
