@@ -106,9 +106,9 @@ def check_curriculum(cfg, where: str | None = None) -> None:
             field="grid.n_agvs",
             where=where,
         )
-    if changes_fleet_or_layout(cfg) and cfg.grid.obs != "local":
+    if changes_fleet_or_layout(cfg) and getattr(cfg.grid, "obs", "paper") != "local":
         raise ConfigError(
-            f' = "{cfg.grid.obs}": a curriculum over fleets or layouts needs grid.obs = "local" '
+            f' = "{getattr(cfg.grid, "obs", "paper")}": a curriculum over fleets or layouts needs grid.obs = "local" '
             "(the paper's observation is tied to one fleet and layout)",
             field="grid.obs",
             where=where,
