@@ -22,6 +22,11 @@ class GridConfig:
     lifelong: bool = False
     """Keep AGVs working: a parked AGV takes the next task, and the stream refills the queue.
     Off (the paper's setting), an AGV that has parked with no task left is finished."""
+    finished: Literal["park", "yield"] = "park"
+    """What a finished AGV (episode mode) is: ``park`` (the paper) stays on its parking cell for
+    good, a wall the planners route around, so 30 or more AGVs seal output points and pick cells;
+    ``yield`` keeps it a movable agent that steps aside to a nearby free parking cell when a
+    working AGV's way needs its cell (:mod:`agvsim.grid.yielding`). Failed AGVs stay obstacles."""
     action_masks: bool = True
     """Publish masks that remove moves into static obstacles, occupied cells and against one-way
     lanes. Off, every move is allowed and a refused move costs ``r_o``."""

@@ -58,6 +58,7 @@ from .config import GridConfig
 from .lifecycle import IDLE, LEG1, LEG2, PARK, PHASES, TIER_COST, TaskLifecycle, any_true
 from .queue import TaskQueue
 from .routing import EnvDistances
+from .yielding import YieldRule
 
 _WAIT = int(Move.WAIT)  # a plain int: comparing arrays with an IntEnum member is slow
 _NO_ENVS = np.zeros(0, dtype=np.int64)
@@ -70,7 +71,7 @@ class EventError(ValueError):
     the event, the env and the bad value."""
 
 
-class GridCore(TaskLifecycle):
+class GridCore(TaskLifecycle, YieldRule):
     """Batched grid world. See the module docstring for the rules; a :class:`~agvsim.worlds.World`."""
 
     simulated = False
@@ -127,7 +128,10 @@ class GridCore(TaskLifecycle):
         self.phase = np.zeros(shape, dtype=np.int8)
         self.failed = np.zeros(shape, dtype=bool)
         self.done = np.zeros(shape, dtype=bool)
-        self.frozen = np.zeros(shape, dtype=bool)  # failed | done, kept up to date
+        self.frozen = np.zeros(shape, dtype=bool)  # AGVs that never move: failed | done (finished="park")
+        self._yield = config.finished == "yield"
+        self.yielding = np.zeros(shape, dtype=bool)
+        """Finished AGVs driving out of a working AGV's way (``finished="yield"``, :mod:`.yielding`)."""
         self.io_wait = np.zeros(shape, dtype=bool)
         """AGVs on an I/O leg waiting for a point of its role (none open and reachable, or the free
         ones are serving others): they wait at a parking cell, see :mod:`agvsim.grid.lifecycle`."""
@@ -220,6 +224,7 @@ class GridCore(TaskLifecycle):
             self.failed[envs] = False
             self.done[envs] = False
             self.frozen[envs] = False
+            self.yielding[envs] = False
             self.io_wait[envs] = False
             self.io_wait_steps[envs] = 0
             self.last_io[envs] = -1
@@ -246,7 +251,7 @@ class GridCore(TaskLifecycle):
         """Copy the whole state of env ``envs[0]`` (and its generator) into the other envs of ``envs``."""
         src, dst = envs[0], envs[1:]
         per_env = [self.pos, self.target, self.target_io, self.phase, self.failed, self.done, self.frozen]
-        per_env += [self.io_wait, self.io_wait_steps, self.last_io, self.ended]
+        per_env += [self.yielding, self.io_wait, self.io_wait_steps, self.last_io, self.ended]
         per_env += [self.last_dir, self.t, self.io_open, *self.task.values()]
         per_env += [
             getattr(self.queue, name) for name in ("valid", "kind", "shelf", "io", "release", "task_id")
@@ -313,6 +318,9 @@ class GridCore(TaskLifecycle):
         if _any(reached) or _any(parked):
             self._advance(reached, parked)
         self._assign()
+        if self._yield:
+            self._yield_arrived()
+            self._make_way()
         events = StepEvents(
             task_done=delivered,
             conflict=refused,
@@ -322,7 +330,7 @@ class GridCore(TaskLifecycle):
             refused=refused_any,
         )
 
-        agent_done = self.frozen.copy()
+        agent_done = self.settled
         terminated = agent_done.all(axis=1)
         truncated = self._out_of_steps() & ~terminated
         ended = terminated | truncated
@@ -363,6 +371,15 @@ class GridCore(TaskLifecycle):
     def _out_of_steps(self) -> np.ndarray:
         """``[E]`` envs whose episode has used its ``max_steps``."""
         return self.t >= self.config.max_steps
+
+    @property
+    def settled(self) -> np.ndarray:
+        """``[E, N]`` AGVs whose part of the episode is over: finished or failed (a fresh array).
+
+        The same as ``frozen`` when finished AGVs park for good; with ``finished="yield"`` a
+        finished AGV is settled but not frozen: it still moves to make way.
+        """
+        return (self.done | self.failed) if self._yield else self.frozen.copy()
 
     @property
     def view(self) -> FleetView:
@@ -458,6 +475,7 @@ class GridCore(TaskLifecycle):
         self.failed[env, agv] = True
         self.frozen[env, agv] = True
         self.done[env, agv] = False
+        self.yielding[env, agv] = False
         if self.last_events is not None:  # the step it follows reports it (StepEvents)
             self.last_events.failed[env, agv] = True
             self.last_events.finished[env, agv] = False
