@@ -35,14 +35,15 @@ from pathlib import Path
 
 import numpy as np
 
-from .atomic import write_atomic, write_text_atomic
+from .atomic import write_text_atomic
 from .episode import Hook, run_episodes
 from .grid import GridConfig
 from .grid.lifecycle import LEG1
 from .layout import Layout, resolve_layout
-from .metrics import METRICS, Metric
+from .metrics import METRICS, Metric, nan_mean
 from .planners import lower_bound
 from .planners.solvers import fits
+from .plots import pyplot, save_png
 from .worlds import deliveries, make_world
 
 LARGE = "warehouse-10x10"
@@ -178,27 +179,22 @@ class Deliveries(Hook):
         self.gap[env] = max(self.gap[env], int(world.t[env]) - self.last[env])
 
 
-def _nanmean(values) -> float:
-    values = [v for v in values if not math.isnan(v)]
-    return float(np.mean(values)) if values else math.nan
-
-
 def measure_episodes(layout: Layout, config: GridConfig, actor, episodes: int, seed: int) -> dict[str, float]:
     """Episode-mode metrics of ``actor`` (means over ``episodes`` seeded episodes, see the module docstring)."""
     timed, record = Timed(actor, config.max_steps), Deliveries()
     world = make_world("grid", layout, config, episodes)
     metrics = run_episodes(world, timed, episodes, seed=seed, hooks=[record]).metrics
-    out = {k: _nanmean([m[k] for m in metrics]) for k in EPISODE_COLUMNS if k in metrics[0]}
+    out = {k: nan_mean([m[k] for m in metrics]) for k in EPISODE_COLUMNS if k in metrics[0]}
     ok = [k for k, m in enumerate(metrics) if m["success"] == 1]
-    out["makespan"] = _nanmean([float(record.first[k].max()) for k in ok])
-    out["sum_of_costs"] = _nanmean([float(record.first[k].sum()) for k in ok])
-    out["lower_bound"] = _nanmean([float(record.bound[k].sum()) for k in ok])
+    out["makespan"] = nan_mean([float(record.first[k].max()) for k in ok])
+    out["sum_of_costs"] = nan_mean([float(record.first[k].sum()) for k in ok])
+    out["lower_bound"] = nan_mean([float(record.bound[k].sum()) for k in ok])
     ratios = []  # every episode: the delivered tasks' costs against their own bounds
     for k in range(episodes):
         delivered = (record.first[k] >= 0) & (record.bound[k] > 0)
         if delivered.any():
             ratios.append(float(record.first[k][delivered].sum() / record.bound[k][delivered].sum()))
-    out["soc_ratio"] = _nanmean(ratios)
+    out["soc_ratio"] = nan_mean(ratios)
     out["plan_ms"] = timed.ms_per_step
     return out
 
@@ -379,24 +375,9 @@ def results_markdown(cfg: CompareConfig, cases: Sequence[Case], sweep: Sequence[
     return "\n".join(parts)
 
 
-def _figure():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def _save_png(fig, path: Path) -> Path:
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=100)
-    return write_atomic(path, lambda f: f.write(buffer.getvalue()))
-
-
 def _plot_sweep(sweep: Sequence[Case], path: Path) -> Path:
     """Throughput against fleet size, one line per actor."""
-    plt = _figure()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(6, 4))
     for actor in dict.fromkeys(c.actor for c in sweep):
         rows = [c for c in sweep if c.actor == actor]
@@ -407,14 +388,14 @@ def _plot_sweep(sweep: Sequence[Case], path: Path) -> Path:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    out = _save_png(fig, path)
+    out = save_png(fig, path)
     plt.close(fig)
     return out
 
 
 def _plot_cases(cases: Sequence[Case], path: Path) -> Path:
     """Grouped bars per case (layout, fleet) and actor: success, sum of costs ratio, throughput, ms/step."""
-    plt = _figure()
+    plt = pyplot()
     panels = ("success", "soc_ratio", "throughput", "plan_ms")
     groups = list(dict.fromkeys((c.layout, c.n_agvs) for c in cases))
     actors = list(dict.fromkeys(c.actor for c in cases))
@@ -442,6 +423,6 @@ def _plot_cases(cases: Sequence[Case], path: Path) -> Path:
     handles, labels = np.atleast_1d(axes)[0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="upper center", ncol=min(len(actors), 4), fontsize=8)
     fig.tight_layout(rect=(0, 0, 1, 0.96))
-    out = _save_png(fig, path)
+    out = save_png(fig, path)
     plt.close(fig)
     return out

@@ -11,6 +11,7 @@ from its assignment to its drop-off.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -30,7 +31,7 @@ COUNTERS = (
 """Per-AGV accumulators kept by the worlds (``delivery_time`` sums over finished tasks)."""
 
 
-def summarise(
+def episode_summaries(
     counters: dict[str, np.ndarray], returns: np.ndarray, step_time: float, turn_time: float
 ) -> dict[str, np.ndarray]:
     """Episode summaries of several envs: fleet totals, mean delivery time per task, reward terms.
@@ -50,6 +51,34 @@ def summarise(
         out[name] = value
     out["reward"] = per_term.sum(axis=0)
     return out
+
+
+SUMMATIONS = ("numpy", "sequential", "in-place")
+"""The orders :func:`nan_mean` can add in (see there)."""
+
+
+def nan_mean(values: Iterable[float], summation: str = "numpy") -> float:
+    """The mean of the ``values`` that are not NaN; NaN when none is (no episode delivered a task,
+    success in lifelong mode), without numpy's warning for an empty mean.
+
+    ``summation`` is the order the values are added in. It decides only the last bit of the mean,
+    but a command's figures must stay bit for bit what they were, so each keeps the one it has
+    always used: ``numpy`` is numpy's (pairwise) sum of the values kept (``np.mean``: compare,
+    validate, experiment); ``sequential`` adds them left to right (Python's ``sum``: the mean
+    column of rollout); ``in-place`` is numpy's sum of every value with NaN counted as 0 where it
+    stands (``np.nanmean``: evaluate and keep-best). The three agree but for rounding.
+    """
+    values = list(values)
+    kept = [v for v in values if v == v]
+    if not kept:
+        return math.nan
+    if summation == "numpy":
+        return float(np.mean(kept))
+    if summation == "sequential":
+        return sum(kept) / len(kept)
+    if summation == "in-place":
+        return float(np.nanmean(values))
+    raise ValueError(f"summation must be one of {', '.join(SUMMATIONS)}, got {summation!r}")
 
 
 # ---------------------------------------------------------------------- the registry of names

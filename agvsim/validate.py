@@ -37,9 +37,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .atomic import check_writable, write_atomic, write_text_atomic
+from .atomic import check_writable, write_text_atomic
 from .episode import Hook, run_episodes, tasks_per_episode
 from .grid import GridConfig
+from .metrics import nan_mean
+from .plots import pyplot, save_png
 from .typed import FOLDER_NAME, check, is_folder_name, setting
 from .worlds import deliveries, make_world, world_entry
 
@@ -255,13 +257,12 @@ SUMMARY = (
 """Report rows: key, label, format."""
 
 
-def summarise(result: dict) -> dict[str, float]:
+def rung_summary(result: dict) -> dict[str, float]:
     """Means over a rung's episodes of every :data:`SUMMARY` row (NaN where the world has no such figure)."""
     eps = result["episodes"]
 
     def mean(key) -> float:
-        values = [e[key] for e in eps if key in e and e[key] == e[key]]
-        return float(np.mean(values)) if values else math.nan
+        return nan_mean(e[key] for e in eps if key in e)
 
     static = [k for k in (eps[0] if eps else {}) if k.startswith("contacts_") and k != "contacts_agv"]
     out = {
@@ -391,7 +392,7 @@ def run_validation(cfg: ValidateConfig) -> dict:
     }
     jobs = plan_jobs(common, rungs, chunk_size(cfg.episodes, cfg.workers, cfg.chunk))
     results = merge_chunks(make_executor("local", cfg.workers).map(rung_job, jobs), rungs)
-    summaries = {r["rung"]: summarise(r) for r in results}
+    summaries = {r["rung"]: rung_summary(r) for r in results}
     grid = summaries["grid"]
     verdicts = {rung: verdict(s, grid, cfg.thresholds) for rung, s in summaries.items() if rung != "grid"}
     report = {
@@ -514,13 +515,7 @@ def markdown(report: dict) -> str:
 
 
 def _plot(report: dict, path: Path) -> None:
-    import io
-
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, 3.5))
     for rung, data in report["rungs"].items():
         if data["move_durations"]:
@@ -531,10 +526,8 @@ def _plot(report: dict, path: Path) -> None:
     if ax.get_legend_handles_labels()[0]:
         ax.legend(fontsize=8)
     fig.tight_layout()
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=100)
+    save_png(fig, path)
     plt.close(fig)
-    write_atomic(path, lambda f: f.write(buffer.getvalue()))
 
 
 __all__: Sequence[str] = (

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..layout import resolve_layout, save_layout
-from ..metrics import ROLLOUT_METRICS, format_metric, label
+from ..metrics import ROLLOUT_METRICS, format_metric, label, nan_mean
 from ..reward import TERMS
 from ..worlds import WorldName
 from .args import LAYOUT, MAX_STEPS, N_AGVS, Switch, one_actor, positive
@@ -116,14 +116,14 @@ def rollout(
         about = {"layout": lay.name, "policy": actor.name, "checkpoint": checkpoint, "world": world}
         about |= {"shield": shield} if shield is not None else {}
         about |= {"n_agvs": cfg.n_agvs, "seed": seed, "max_steps": cfg.max_steps, "lifelong": cfg.lifelong}
-        stats = summarise(results)
+        stats = mean_min_max(results)
         print_json({**about, "mean": {k: v[0] for k, v in stats.items()}, "episodes": results})
         return
     title = f"{actor.name}, {cfg.n_agvs} AGVs, layout {lay.name}, {world} world, seed {seed}"
     print_metrics(results, title=title)
 
 
-def summarise(
+def mean_min_max(
     results: list[dict[str, float]], names=ROLLOUT_METRICS
 ) -> dict[str, tuple[float, float, float]]:
     """(mean, min, max) over episodes of every metric of ``names``, ignoring NaN (delivery time
@@ -132,7 +132,8 @@ def summarise(
     for key in names:
         finite = [r[key] for r in results if r[key] == r[key]]
         nan = float("nan")
-        out[key] = (sum(finite) / len(finite), min(finite), max(finite)) if finite else (nan, nan, nan)
+        mean = nan_mean(finite, summation="sequential")
+        out[key] = (mean, min(finite), max(finite)) if finite else (nan, nan, nan)
     return out
 
 
@@ -154,7 +155,7 @@ def print_metrics(results: list[dict[str, float]], title: str, names=ROLLOUT_MET
     if len(results) == 1:
         columns = [labels, ["value", *(format_metric(k, results[0][k]) for k in names)]]
     else:
-        stats = summarise(results, names)
+        stats = mean_min_max(results, names)
         columns = [labels] + [
             [name, *(format_metric(k, stats[k][i]) for k in names)]
             for i, name in enumerate(("mean", "min", "max"))

@@ -47,9 +47,9 @@ from dataclasses import replace
 import numpy as np
 
 from ..layout import Layout
-from ..metrics import COUNTERS, summarise
+from ..metrics import COUNTERS, episode_summaries
 from ..moves import N_MOVES, QUARTER_TURNS, Move
-from ..observation import make_observer
+from ..observation import Observer
 from ..reward import TERMS, as_dict, reward_terms, total
 from ..seeding import EnvGenerators
 from ..tasks import INBOUND, OUTBOUND, TaskBatch, TaskError, TaskGenerator
@@ -89,7 +89,7 @@ class GridCore(TaskLifecycle, YieldRule):
         layout.check_fleet(n)
         self.start_cells = layout.start_cells
         self.tasks = TaskGenerator(layout, config.tasks, n, config.max_steps)  # bad task settings fail here
-        self.observer = make_observer(layout, config)  # config.obs: the paper's, or local
+        self.observer = Observer(layout, n, config.max_neighbours)
         self.spec = self.observer.spec
         # Parking candidates: every cell an AGV may wait on, best tier first (Layout.parking_tier);
         # the tier penalty keeps the worse ones for when the better cells are held or cut off.
@@ -410,7 +410,7 @@ class GridCore(TaskLifecycle, YieldRule):
         """Route metrics and reward terms so far (fleet totals), one entry per env of ``envs``."""
         envs = np.atleast_1d(envs)
         counters = {k: v[envs] for k, v in self.counters.items()}
-        out = summarise(counters, self.returns[:, envs], self.step_time, self.config.turn_time)
+        out = episode_summaries(counters, self.returns[:, envs], self.step_time, self.config.turn_time)
         out["steps"] = self.t[envs].astype(np.float64)
         return out
 
@@ -627,9 +627,7 @@ class GridCore(TaskLifecycle, YieldRule):
         """Observations and masks with the AGVs on ``pos`` (default: their cells, ``self.pos``)."""
         occupied = (self.occupant >= 0).reshape(self.n_envs, -1)
         pos = self.pos if pos is None else pos
-        obs, mask = self.observer.observe(
-            pos, self.target, occupied, self._sensed_blocked(), heading=self.last_dir, phase=self.phase
-        )
+        obs, mask = self.observer.observe(pos, self.target, occupied, self._sensed_blocked())
         frozen = self.frozen
         if _any(frozen):
             mask[frozen] = (1, 0, 0, 0, 0)

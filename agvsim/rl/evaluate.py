@@ -13,13 +13,12 @@ path points at now, so it works from any directory and after the layout file has
 
 from __future__ import annotations
 
-import numpy as np
 import torch
 
 from ..episode import Actor, World, make_world, run_episodes
 from ..grid import GridConfig
 from ..layout import Layout, resolve_layout
-from ..metrics import ROUTE_METRICS
+from ..metrics import ROUTE_METRICS, nan_mean
 from .actor import CheckpointActor
 from .config import TrainConfig
 from .policy import TrainedPolicy, load_trained
@@ -88,7 +87,4 @@ def evaluate_policy(
 
 def summarise_runs(results: list[dict[str, float]], names=ROUTE_METRICS) -> dict[str, float]:
     """Means over episodes (NaN-aware: delivery time is NaN when no task was finished)."""
-    return {
-        k: float(np.nanmean([r[k] for r in results])) if any(r[k] == r[k] for r in results) else float("nan")
-        for k in names
-    }
+    return {k: nan_mean([r[k] for r in results], summation="in-place") for k in names}

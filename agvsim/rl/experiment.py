@@ -22,10 +22,11 @@ from typing import Literal
 
 import numpy as np
 
-from ..atomic import write_atomic, write_text_atomic
+from ..atomic import write_text_atomic
 from ..grid import GridConfig
-from ..metrics import ROUTE_METRICS, format_metric
+from ..metrics import ROUTE_METRICS, format_metric, nan_mean
 from ..metrics import label as metric_label
+from ..plots import pyplot, save_png
 from ..typed import FOLDER_NAME, check, is_folder_name, non_empty, setting
 from .config import PAPER_PPO, PPOConfig, TrainConfig, from_dict, to_dict
 from .evaluate import evaluate_policy, summarise_runs
@@ -271,7 +272,7 @@ def results_table(results: list[dict]) -> tuple[str, str]:
         finals = [final_reward(r) for r in rs]
         shares = [r["share_of_best"] for r in rs]
         conv = converged_episodes(rs)
-        g = {m: _nanmean([r["greedy"][m] for r in rs]) for m in metrics}
+        g = {m: nan_mean([r["greedy"][m] for r in rs]) for m in metrics}
         at = f"{np.mean(conv):.0f} ({min(conv)} to {max(conv)})" if conv else "—"
         md.append(
             f"| {n} | {LABEL[method]} | {len(rs)} | **{sum(r['target_met'] for r in rs)}/{len(rs)}** "
@@ -401,11 +402,6 @@ def _number(x) -> str:
     return "—" if x is None else f"{x:.0f}"
 
 
-def _nanmean(values) -> float:
-    finite = [v for v in values if v == v]
-    return float(np.mean(finite)) if finite else float("nan")
-
-
 def write_report(cfg: ExperimentConfig, results: list[dict]) -> None:
     out = Path(cfg.out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -436,22 +432,13 @@ def write_report(cfg: ExperimentConfig, results: list[dict]) -> None:
     plot_convergence(results, cfg.episodes, out / "fig4_convergence.png")
 
 
-def _figure():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 COLOURS = {"lstm": "tab:blue", "mlp": "tab:red"}
 LABELS = {"lstm": "PPO-LSTM (the paper's method)", "mlp": "PPO (comparison)"}
 
 
 def plot_rewards(results: list[dict], path: Path) -> None:
     """Fig. 3: sum of rewards per episode, mean line and min-max band over groups and seeds."""
-    plt = _figure()
+    plt = pyplot()
     fleets = sorted({_key(r)[0] for r in results})
     fig, axes = plt.subplots(1, len(fleets), figsize=(6 * len(fleets), 4), squeeze=False)
     for ax, n in zip(axes[0], fleets, strict=True):
@@ -470,13 +457,13 @@ def plot_rewards(results: list[dict], path: Path) -> None:
         ax.grid(alpha=0.3)
         ax.legend(loc="lower right", fontsize=8)
     fig.tight_layout()
-    _save_png(fig, path)
+    save_png(fig, path, dpi=110)
     plt.close(fig)
 
 
 def plot_convergence(results: list[dict], budget: int, path: Path) -> None:
     """Fig. 4: env steps to converge per group (mean over seeds); hatched bars never converged."""
-    plt = _figure()
+    plt = pyplot()
     fleets = sorted({_key(r)[0] for r in results})
     fig, axes = plt.subplots(1, len(fleets), figsize=(6 * len(fleets), 4), squeeze=False)
     for ax, n in zip(axes[0], fleets, strict=True):
@@ -507,11 +494,5 @@ def plot_convergence(results: list[dict], budget: int, path: Path) -> None:
         ax.set_ylabel("env steps to converge")
         ax.legend(fontsize=8)
     fig.tight_layout()
-    _save_png(fig, path)
+    save_png(fig, path, dpi=110)
     plt.close(fig)
-
-
-def _save_png(fig, path: Path) -> None:
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=110)
-    write_atomic(path, lambda f: f.write(buffer.getvalue()))
