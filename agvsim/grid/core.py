@@ -49,7 +49,7 @@ import numpy as np
 from ..layout import Layout
 from ..metrics import COUNTERS, episode_summaries
 from ..moves import N_MOVES, QUARTER_TURNS, Move
-from ..observation import Observer
+from ..observation import make_observer
 from ..reward import TERMS, as_dict, reward_terms, total
 from ..seeding import EnvGenerators
 from ..tasks import INBOUND, OUTBOUND, TaskBatch, TaskError, TaskGenerator
@@ -89,7 +89,7 @@ class GridCore(TaskLifecycle, YieldRule):
         layout.check_fleet(n)
         self.start_cells = layout.start_cells
         self.tasks = TaskGenerator(layout, config.tasks, n, config.max_steps)  # bad task settings fail here
-        self.observer = Observer(layout, n, config.max_neighbours)
+        self.observer = make_observer(layout, config)  # config.obs: the paper's, or local
         self.spec = self.observer.spec
         # Parking candidates: every cell an AGV may wait on, best tier first (Layout.parking_tier);
         # the tier penalty keeps the worse ones for when the better cells are held or cut off.
@@ -627,7 +627,9 @@ class GridCore(TaskLifecycle, YieldRule):
         """Observations and masks with the AGVs on ``pos`` (default: their cells, ``self.pos``)."""
         occupied = (self.occupant >= 0).reshape(self.n_envs, -1)
         pos = self.pos if pos is None else pos
-        obs, mask = self.observer.observe(pos, self.target, occupied, self._sensed_blocked())
+        obs, mask = self.observer.observe(
+            pos, self.target, occupied, self._sensed_blocked(), heading=self.last_dir, phase=self.phase
+        )
         frozen = self.frozen
         if _any(frozen):
             mask[frozen] = (1, 0, 0, 0, 0)
