@@ -17,7 +17,7 @@ from collections.abc import Callable
 from ..layout import LayoutError
 from ..render.egl import RenderUnavailable
 from ..tasks import TaskError
-from .args import HelpShown, UsageError, parse
+from .args import HelpShown, UsageError, check_seed, parse
 from .learning import bench_train, evaluate, experiment_paper, train
 from .planning import bench_plan, best, compare, plan
 from .signals import Terminated, terminate_as_interrupt
@@ -79,7 +79,9 @@ def _dispatch(argv: list[str]) -> int:
         if entry in RAW_ARGS:
             entry(rest)
         else:
-            entry(**parse(entry, rest, prog))
+            flags = parse(entry, rest, prog)
+            check_seed(flags)
+            entry(**flags)
     except HelpShown:
         return 0
     # UsageError and CheckpointError are ValueErrors; RenderUnavailable names the system packages to install.

@@ -178,6 +178,15 @@ def positive(**flags: Any) -> None:
                 raise UsageError(f"{flag} must be > 0, got {v}")
 
 
+def check_seed(flags: Mapping[str, Any]) -> None:
+    """Refuse a negative ``--seed`` in one line naming the flag, before any work: seeds feed numpy's
+    generators, which take none below 0 (and would otherwise say only "expected non-negative
+    integer", deep inside the first episode)."""
+    seed = flags.get("seed")
+    if isinstance(seed, int) and not isinstance(seed, bool) and seed < 0:
+        raise UsageError(f"--seed must be >= 0, got {seed}")
+
+
 def one_actor(policy: str | None, checkpoint, default: str | None = "random") -> str | None:
     """The ``--policy`` name to run (``default`` when neither flag is given; None with a checkpoint);
     ``--policy`` and ``--checkpoint`` exclude each other."""
@@ -219,6 +228,7 @@ __all__ = [
     "Switch",
     "HelpShown",
     "UsageError",
+    "check_seed",
     "clean_help",
     "error_line",
     "one_actor",
