@@ -31,9 +31,8 @@ def test_an_episode_reports_its_counters_per_delivered_task(make_world_episode):
 def make_world_episode():
     from agvsim.actors import make_actor
     from agvsim.episode import Hook, run_episodes
-    from agvsim.layout import Layout
-
     from agvsim.grid import GridConfig, GridCore
+    from agvsim.layout import Layout
 
     class Counters(Hook):
         def on_end(self, world, env, episode, metrics):
