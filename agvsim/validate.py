@@ -54,11 +54,20 @@ LADDER: dict[str, tuple[str, dict]] = {
     "sensor-noise": ("physics", {"execution": "async-reserve"}),
     "actuator-noise": ("physics", {"execution": "async-reserve"}),
     "variation": ("physics", {"execution": "async-reserve"}),
+    "planar": ("physics", {"execution": "async"}),
 }
 """Each rung, lowest first: the registered world it runs in (:mod:`agvsim.worlds`) and that
-world's parameters; the noise rungs also take their :mod:`agvsim.physics.fidelity` noise."""
-RUNGS = tuple(LADDER)
-"""The fidelity ladder, lowest first (see the module docstring)."""
+world's parameters; the noise rungs also take their :mod:`agvsim.physics.fidelity` noise and
+``planar`` the planar AGV model (:func:`agvsim.physics.config.model_config`)."""
+EXTRA_RUNGS = ("planar",)
+"""Rungs run only when ``--rungs`` names them: ``planar`` is ``async`` with the planar AGV model,
+the model for fleets at scale, judged against the wheeled one on the same episodes."""
+ALL_RUNGS = tuple(LADDER)
+"""Every rung, in report order."""
+RUNGS = tuple(rung for rung in LADDER if rung not in EXTRA_RUNGS)
+"""The fidelity ladder, lowest first (see the module docstring): the default rungs."""
+COMPARED = ("async", "planar")
+"""The wheeled and the planar rung whose episodes the report compares when both ran."""
 BATCHED_RUNGS = tuple(rung for rung, (world, _) in LADDER.items() if world_entry(world).batched)
 """Rungs played in one batched world (one job each, every episode at once)."""
 NOISE_RUNGS = ("sensor-noise", "actuator-noise", "variation")
@@ -114,12 +123,16 @@ def build_world(rung: str, layout, config: GridConfig, episodes: int, seed: int,
     """The world of ``rung`` (:data:`LADDER`; a batched world: ``episodes`` envs at once;
     physics: one env, with ``physics`` or the default config, plus the rung's noise seeded by ``seed``)."""
     if rung not in LADDER:
-        raise ValueError(f"unknown rung {rung!r}: expected one of {', '.join(RUNGS)}")
+        raise ValueError(f"unknown rung {rung!r}: expected one of {', '.join(ALL_RUNGS)}")
     world, parameters = LADDER[rung]
     if world_entry(world).physical:
         from .physics.config import PhysicsConfig
 
         physics = physics or PhysicsConfig()
+        if rung == "planar":
+            from .physics.config import model_config
+
+            physics = model_config("planar", physics)
         if rung in NOISE_RUNGS:
             from dataclasses import replace
 
@@ -144,6 +157,12 @@ def rung_job(job: dict) -> dict:
     world = build_world(job["rung"], layout, config, job["episodes"], job["seed"])
     timeline = Timeline()
     hooks: list[Hook] = [timeline]
+    moves = None
+    if job.get("compare") and job["rung"] in COMPARED:
+        from .physics.comparison import MoveLog
+
+        moves = MoveLog()
+        hooks.append(moves)
     scenario = None
     if job["scenario"] is not None:
         from .scenarios import ScenarioHook
@@ -162,13 +181,16 @@ def rung_job(job: dict) -> dict:
         episodes.append(row)
     # Moves end on control ticks (20 ms): a millisecond keeps every duration and the JSON small.
     durations = [round(d, 3) for e in episodes for d in e.pop("move_durations")]
-    return {
+    result = {
         "rung": job["rung"],
         "first": first,
         "tasks": tasks_per_episode(world),
         "episodes": episodes,
         "move_durations": durations,
     }
+    if moves is not None:  # the planar-against-wheeled comparison's move kinds and paths
+        result["moves"] = [moves.episodes[k] for k in range(first, first + len(episodes))]
+    return result
 
 
 def with_backoff(actor, patience: int | None):
@@ -190,7 +212,7 @@ def shielded(actor, shield: str | None, rung: str):
     return with_shield(actor, shield, LADDER[rung][0])
 
 
-_SLOWEST_FIRST = (*RUNGS[:0:-1], "grid")
+_SLOWEST_FIRST = (*ALL_RUNGS[:0:-1], "grid")
 """The order jobs start in: the highest physics rungs (the slowest) first, the batched grid last."""
 
 
@@ -226,6 +248,8 @@ def merge_chunks(results: Sequence[dict], rungs: Sequence[str]) -> list[dict]:
                 "move_durations": [d for p in parts for d in p["move_durations"]],
             }
         )
+        if "moves" in parts[0]:
+            merged[-1]["moves"] = [m for p in parts for m in p["moves"]]
     return merged
 
 
@@ -361,13 +385,13 @@ def run_validation(cfg: ValidateConfig) -> dict:
     from .rl.executors import make_executor
 
     for rung in cfg.rungs:
-        if rung not in RUNGS:
-            raise ValueError(f"--rungs: unknown rung {rung!r}: expected some of {', '.join(RUNGS)}")
+        if rung not in ALL_RUNGS:
+            raise ValueError(f"--rungs: unknown rung {rung!r}: expected some of {', '.join(ALL_RUNGS)}")
     if cfg.scenario is not None:
         from .scenarios import load
 
         load(cfg.scenario)  # a bad file fails here, before any process starts
-    rungs = ("grid", *[r for r in RUNGS if r in cfg.rungs and r != "grid"])
+    rungs = ("grid", *[r for r in ALL_RUNGS if r in cfg.rungs and r != "grid"])
     out = check_writable(Path(cfg.out_dir) / report_name(cfg), "--out-dir", folder=True)
     actor, layout, config = resolve_actor(  # a checkpoint is read here, once per process
         cfg.policy,
@@ -390,6 +414,8 @@ def run_validation(cfg: ValidateConfig) -> dict:
         "backoff": cfg.backoff,
         "shield": cfg.shield,
     }
+    if all(rung in rungs for rung in COMPARED):
+        common["compare"] = True
     jobs = plan_jobs(common, rungs, chunk_size(cfg.episodes, cfg.workers, cfg.chunk))
     results = merge_chunks(make_executor("local", cfg.workers).map(rung_job, jobs), rungs)
     summaries = {r["rung"]: rung_summary(r) for r in results}
@@ -417,6 +443,11 @@ def run_validation(cfg: ValidateConfig) -> dict:
             for r in results
         },
     }
+    if "compare" in common:
+        from .physics.comparison import compare_models
+
+        by_rung = {r["rung"]: r for r in results}
+        report["planar_vs_wheeled"] = compare_models(*(by_rung[rung] for rung in COMPARED))
     out.mkdir(parents=True, exist_ok=True)
     _plot(report, out / "move_durations.png")
     physics = [rung for rung in rungs if rung not in BATCHED_RUNGS]
@@ -502,6 +533,11 @@ def markdown(report: dict) -> str:
                 text += f" ({diff:+{fmt}})"
             cells.append(text)
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    if "planar_vs_wheeled" in report:
+        from .physics.comparison import comparison_markdown
+
+        lines += ["", *comparison_markdown(report["planar_vs_wheeled"], *COMPARED)]
+        lines.pop()  # the verdicts' blank line follows
     lines += ["", "## Verdicts", ""]
     lines += [f"- **{rung}**: {report['rungs'][rung]['verdict']}" for rung in rungs if rung != "grid"]
     lines += ["", "![move durations](move_durations.png)", ""]

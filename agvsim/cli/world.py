@@ -6,6 +6,7 @@ from pathlib import Path
 
 from ..layout import resolve_layout, save_layout
 from ..metrics import ROLLOUT_METRICS, format_metric, label, nan_mean
+from ..physics.config import AGVModel
 from ..reward import TERMS
 from ..worlds import WorldName
 from .args import LAYOUT, MAX_STEPS, N_AGVS, Switch, one_actor, positive
@@ -172,7 +173,12 @@ def print_metrics(results: list[dict[str, float]], title: str, names=ROLLOUT_MET
 
 
 def bench_physics(
-    n_agvs: tuple[int, ...] = (1, 5, 10, 50), sim_seconds: float = 10.0, repeats: int = 3, json: bool = False
+    n_agvs: tuple[int, ...] = (1, 5, 10, 50),
+    sim_seconds: float = 10.0,
+    repeats: int = 3,
+    json: bool = False,
+    layout: str = "paper",
+    agv_model: tuple[AGVModel, ...] = ("wheeled",),
 ) -> None:
     """Real-time factor and macro-steps per second of the physics warehouse (paper preset).
 
@@ -181,19 +187,29 @@ def bench_physics(
         sim_seconds: Simulated seconds per measurement.
         repeats: Keep the fastest of this many timings.
         json: Print JSON (with the machine) instead of a table.
+        layout: Preset name or layout file (warehouse-10x10 has room for 200 shuttling AGVs).
+        agv_model: AGV models to measure side by side, each fleet size in turn: wheeled (the
+            reference) and planar (slide and yaw joints, no wheel contacts, its own 10 ms step).
     """
     from dataclasses import asdict
 
     from ..physics.bench import benchmark_realtime
+    from ..physics.config import model_config
 
     positive(n_agvs=n_agvs, sim_seconds=sim_seconds, repeats=repeats)
-    rows = [asdict(benchmark_realtime(n, seconds=sim_seconds, repeats=repeats)) for n in n_agvs]
+    lay = resolve_layout(layout)
+    rows = [
+        asdict(benchmark_realtime(n, seconds=sim_seconds, layout=lay, cfg=model_config(m), repeats=repeats))
+        for n in n_agvs
+        for m in agv_model
+    ]
     columns = {
         "AGVs": lambda r: str(r["n_agvs"]),
+        **({"model": lambda r: r["agv_model"]} if agv_model != ("wheeled",) else {}),
         "bare mj_step x real time": lambda r: f"{r['bare_rtf']:.1f}",
         "with controller x real time": lambda r: f"{r['controller_rtf']:.1f}",
         "macro-steps/s": lambda r: f"{r['macro_steps_per_s']:.1f}",
         "controller overhead": lambda r: f"{100 * r['overhead']:.0f}%",
     }
-    title = "agvsim bench physics (paper warehouse, every AGV driving)"
+    title = f"agvsim bench physics ({lay.name} warehouse, every AGV driving)"
     print_bench("physics", title, rows, columns, json)

@@ -80,37 +80,17 @@ def build_agv_spec(cfg: PhysicsConfig, rgba=(0.9, 0.5, 0.1, 1.0)) -> mujoco.MjSp
     """A spec holding one AGV whose root body is :data:`~agvsim.physics.names.CHASSIS`.
 
     Args:
-        cfg: Physics config; ``cfg.agv`` sizes the vehicle.
+        cfg: Physics config; ``cfg.agv`` sizes the vehicle and ``cfg.agv_model`` picks the
+            wheeled reference or the planar model (:func:`build_planar_agv_spec`).
         rgba: Chassis colour.
     """
+    if cfg.agv_model == "planar":
+        return build_planar_agv_spec(cfg, rgba)
     a: AGVConfig = cfg.agv
     spec = mujoco.MjSpec()
     chassis = spec.worldbody.add_body(name=N.CHASSIS, pos=[0.0, 0.0, a.wheel_radius])
     chassis.add_freejoint(name=N.FREEJOINT)
-    box_z = a.ground_clearance + a.chassis_height / 2 - a.wheel_radius
-    half = np.array([a.chassis_length / 2, a.chassis_width / 2, a.chassis_height / 2])
-    chassis.add_geom(
-        name=N.CHASSIS_GEOM,
-        type=_BOX,
-        size=half,
-        pos=[0.0, 0.0, box_z],
-        mass=a.chassis_mass - 2 * CASTER_MASS,
-        rgba=tuple(0.55 * c for c in rgba[:3]) + (1.0,),  # darker sides, the lid shows the colour
-        contype=CHASSIS_BIT,
-        conaffinity=CHASSIS_BIT | STATIC_BIT,
-        condim=3,
-        friction=[0.5, 0.005, 0.0001],
-    )
-    top_z = box_z + half[2]
-    lid = [0.92 * half[0], 0.9 * half[1], 0.004]
-    _visual_box(chassis, N.CHASSIS_TOP, lid, [0.0, 0.0, top_z + 0.004], rgba)
-    _visual_box(
-        chassis,
-        N.FRONT_MARK,
-        [0.12 * half[0], 0.6 * half[1], 0.006],
-        [0.72 * half[0], 0.0, top_z + 0.006],
-        (0.12, 0.12, 0.14, 1.0),
-    )
+    half, box_z = _chassis_geoms(chassis, a, rgba, a.chassis_mass - 2 * CASTER_MASS)
     for wheel, side in zip(N.WHEELS, (1.0, -1.0), strict=True):
         body = chassis.add_body(name=wheel, pos=[0.0, side * a.track_width / 2, 0.0])
         body.add_joint(
@@ -130,40 +110,150 @@ def build_agv_spec(cfg: PhysicsConfig, rgba=(0.9, 0.5, 0.1, 1.0)) -> mujoco.MjSp
             conaffinity=0,
             group=3,
         )
-        body.add_geom(
-            name=N.WHEEL_VISUAL.format(wheel),
-            type=mujoco.mjtGeom.mjGEOM_CYLINDER,
-            size=[a.wheel_radius, a.wheel_width / 2, 0.0],
-            quat=_X_TO_Y,
-            rgba=(0.08, 0.08, 0.08, 1.0),
-            contype=0,
-            conaffinity=0,
-            group=1,
-            mass=0.0,
-            density=0.0,
-        )
-    caster_x = a.chassis_length / 2 - a.caster_radius - 0.03
-    for caster, sx in zip(N.CASTERS, (1.0, -1.0), strict=True):
+        _wheel_visual(body, wheel, a, [0.0, 0.0, 0.0])
+    for caster, pos in zip(N.CASTERS, _caster_positions(a), strict=True):
         chassis.add_geom(
             name=caster,
             type=mujoco.mjtGeom.mjGEOM_SPHERE,
             size=[a.caster_radius, 0.0, 0.0],
-            pos=[sx * caster_x, 0.0, a.caster_radius - a.wheel_radius],
+            pos=pos,
             mass=CASTER_MASS,
             rgba=(0.6, 0.6, 0.6, 1.0),
             contype=0,
             conaffinity=0,
         )
-    _add_sensors(spec, chassis, cfg, half, box_z)
+    _add_wheel_sensors(spec, cfg)
+    _add_body_sensors(spec, chassis, cfg, half, box_z)
     _add_cameras(chassis, a)
     for wheel, motor in zip(N.WHEELS, N.MOTORS, strict=True):
         act = spec.add_actuator(name=motor, target=wheel, trntype=mujoco.mjtTrn.mjTRN_JOINT)
-        act.set_to_velocity(kv=a.kv)
-        act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
-        act.ctrlrange = [-a.max_wheel_speed, a.max_wheel_speed]
-        act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
-        act.forcerange = [-a.motor_torque, a.motor_torque]
+        _wheel_servo(act, a)
     return spec
+
+
+def build_planar_agv_spec(cfg: PhysicsConfig, rgba=(0.9, 0.5, 0.1, 1.0)) -> mujoco.MjSpec:
+    """One AGV of the planar model (``PhysicsConfig.agv_model = "planar"``), for fleets at scale.
+
+    The same chassis box (with its lid and front mark), footprint, bumper, rangefinders and
+    cameras as the wheeled AGV, with
+    the whole vehicle mass (``AGVConfig.mass``) on the chassis, on three joints
+    (:data:`~agvsim.physics.names.PLANAR_JOINTS`: slide along world x, slide along world y,
+    yaw) at the axle height, so nothing touches the floor. Each joint has a velocity servo
+    (:data:`~agvsim.physics.names.PLANAR_SERVOS`) as stiff and as force-limited as the wheel
+    motors acting together: gain ``2 kv / r^2`` and force ``2 motor_torque / r`` along x and y,
+    ``kv b^2 / 2 r^2`` and ``motor_torque b / r`` about the yaw axis (``r`` wheel radius, ``b``
+    track width). :mod:`agvsim.physics.planar` turns the controller's wheel speeds into their
+    commands, so the planar AGV drives at the wheeled one's speeds, accelerations and turn rates
+    and does not slide sideways. Joint transmissions keep a step linear in the fleet size (a
+    site transmission's Jacobian costs one pass over every degree of freedom per actuator).
+
+    Joints are created at the origin with default axes; :func:`place_planar` sets their axes and
+    references to an attached AGV's start pose, so that ``qpos`` is the world x, y and heading.
+    """
+    a: AGVConfig = cfg.agv
+    spec = mujoco.MjSpec()
+    chassis = spec.worldbody.add_body(name=N.CHASSIS, pos=[0.0, 0.0, a.wheel_radius])
+    for joint, axis in zip(N.PLANAR_JOINTS, np.eye(3), strict=True):
+        kind = mujoco.mjtJoint.mjJNT_HINGE if joint == N.PLANAR_JOINTS[2] else mujoco.mjtJoint.mjJNT_SLIDE
+        chassis.add_joint(name=joint, type=kind, axis=axis)
+    # No wheel or caster geoms, not even visual ones: every rangefinder ray tests every geom of
+    # the warehouse, so at 200 AGVs four geoms per AGV cost about a third of the rays' time.
+    half, box_z = _chassis_geoms(chassis, a, rgba, a.mass)
+    r, b = a.wheel_radius, a.track_width
+    linear = (2.0 * a.kv / r**2, 2.0 * a.motor_torque / r, 2.0 * a.max_wheel_speed * r)
+    turn = (a.kv * b**2 / (2.0 * r**2), a.motor_torque * b / r, 2.0 * a.max_wheel_speed * r / b)
+    for servo, joint, (kv, force, speed) in zip(
+        N.PLANAR_SERVOS, N.PLANAR_JOINTS, (linear, linear, turn), strict=True
+    ):
+        act = spec.add_actuator(name=servo, target=joint, trntype=mujoco.mjtTrn.mjTRN_JOINT)
+        act.set_to_velocity(kv=kv)
+        act.ctrllimited = act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        act.ctrlrange, act.forcerange = [-speed, speed], [-force, force]
+        # Force and speed histories, as the wheeled AGV's torque and encoder sensors: the driver
+        # integrates |force x speed| over every physics step of a tick from them.
+        for name, kind in ((N.MOTOR_TORQUE, "ACTUATORFRC"), (N.SERVO_SPEED, "ACTUATORVEL")):
+            spec.add_sensor(
+                name=name.format(servo), type=getattr(mujoco.mjtSensor, f"mjSENS_{kind}"),
+                objtype=mujoco.mjtObj.mjOBJ_ACTUATOR, objname=servo, nsample=cfg.control_decimation,
+            )  # fmt: skip
+    _add_body_sensors(spec, chassis, cfg, half, box_z)
+    _add_cameras(chassis, a)
+    return spec
+
+
+def place_planar(spec: mujoco.MjSpec, prefix: str, x: float, y: float, yaw: float) -> None:
+    """Point the joints of the planar AGV attached with ``prefix`` at its start pose.
+
+    The chassis body sits at ``(x, y)`` facing ``yaw`` (its attachment frame). Slide axes
+    counter-rotated by ``yaw`` move it along world x and y, and MuJoCo measures slide and hinge
+    joints from their reference (``qpos0``): references ``x``, ``y`` and ``yaw`` make ``qpos`` the
+    world pose itself, with the start pose as ``qpos0`` (so ``mj_resetData`` puts the AGV back).
+    """
+    c, s = np.cos(yaw), np.sin(yaw)
+    slide_x, slide_y, hinge = (spec.joint(prefix + joint) for joint in N.PLANAR_JOINTS)
+    slide_x.axis, slide_x.ref = [c, -s, 0.0], x
+    slide_y.axis, slide_y.ref = [s, c, 0.0], y
+    hinge.ref = np.degrees(yaw) if spec.compiler.degree else yaw
+
+
+def _chassis_geoms(chassis, a: AGVConfig, rgba, mass: float) -> tuple[np.ndarray, float]:
+    """The chassis collision box of ``mass`` kg, its lid and front mark: ``(half extents, box z)``."""
+    box_z = a.ground_clearance + a.chassis_height / 2 - a.wheel_radius
+    half = np.array([a.chassis_length / 2, a.chassis_width / 2, a.chassis_height / 2])
+    chassis.add_geom(
+        name=N.CHASSIS_GEOM,
+        type=_BOX,
+        size=half,
+        pos=[0.0, 0.0, box_z],
+        mass=mass,
+        rgba=tuple(0.55 * c for c in rgba[:3]) + (1.0,),  # darker sides, the lid shows the colour
+        contype=CHASSIS_BIT,
+        conaffinity=CHASSIS_BIT | STATIC_BIT,
+        condim=3,
+        friction=[0.5, 0.005, 0.0001],
+    )
+    top_z = box_z + half[2]
+    lid = [0.92 * half[0], 0.9 * half[1], 0.004]
+    _visual_box(chassis, N.CHASSIS_TOP, lid, [0.0, 0.0, top_z + 0.004], rgba)
+    _visual_box(
+        chassis,
+        N.FRONT_MARK,
+        [0.12 * half[0], 0.6 * half[1], 0.006],
+        [0.72 * half[0], 0.0, top_z + 0.006],
+        (0.12, 0.12, 0.14, 1.0),
+    )
+    return half, box_z
+
+
+def _caster_positions(a: AGVConfig) -> list[list[float]]:
+    """Front and back caster centres in the chassis frame."""
+    caster_x = a.chassis_length / 2 - a.caster_radius - 0.03
+    return [[sx * caster_x, 0.0, a.caster_radius - a.wheel_radius] for sx in (1.0, -1.0)]
+
+
+def _wheel_visual(body, wheel: str, a: AGVConfig, pos) -> None:
+    body.add_geom(
+        name=N.WHEEL_VISUAL.format(wheel),
+        type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+        size=[a.wheel_radius, a.wheel_width / 2, 0.0],
+        pos=pos,
+        quat=_X_TO_Y,
+        rgba=(0.08, 0.08, 0.08, 1.0),
+        contype=0,
+        conaffinity=0,
+        group=1,
+        mass=0.0,
+        density=0.0,
+    )
+
+
+def _wheel_servo(act, a: AGVConfig) -> None:
+    """A wheel motor: velocity servo of gain ``kv``, speed and torque limited as the real one."""
+    act.set_to_velocity(kv=a.kv)
+    act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+    act.ctrlrange = [-a.max_wheel_speed, a.max_wheel_speed]
+    act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+    act.forcerange = [-a.motor_torque, a.motor_torque]
 
 
 def add_floor_pairs(spec: mujoco.MjSpec, prefix: str, floor: str, cfg: PhysicsConfig) -> None:
@@ -198,9 +288,9 @@ def _visual_box(body, name, half, pos, rgba) -> None:
     )
 
 
-def _add_sensors(spec, chassis, cfg: PhysicsConfig, half: np.ndarray, box_z: float) -> None:
-    a = cfg.agv
-    joint, site = mujoco.mjtObj.mjOBJ_JOINT, mujoco.mjtObj.mjOBJ_SITE
+def _add_wheel_sensors(spec, cfg: PhysicsConfig) -> None:
+    """Wheel encoders (joint position and speed) and motor torques of the wheeled AGV."""
+    joint = mujoco.mjtObj.mjOBJ_JOINT
     for wheel in N.WHEELS:
         spec.add_sensor(
             name=N.ENCODER_POS.format(wheel),
@@ -217,6 +307,10 @@ def _add_sensors(spec, chassis, cfg: PhysicsConfig, half: np.ndarray, box_z: flo
             objname=wheel,
             nsample=cfg.control_decimation,
         )
+    _add_torque_sensors(spec, cfg)
+
+
+def _add_torque_sensors(spec, cfg: PhysicsConfig) -> None:
     for motor in N.MOTORS:
         spec.add_sensor(
             name=N.MOTOR_TORQUE.format(motor),
@@ -225,6 +319,12 @@ def _add_sensors(spec, chassis, cfg: PhysicsConfig, half: np.ndarray, box_z: flo
             objname=motor,
             nsample=cfg.control_decimation,
         )
+
+
+def _add_body_sensors(spec, chassis, cfg: PhysicsConfig, half: np.ndarray, box_z: float) -> None:
+    """The bumper touch sensor and the four rangefinders on the chassis faces."""
+    a = cfg.agv
+    site = mujoco.mjtObj.mjOBJ_SITE
     chassis.add_site(
         name=N.BUMPER_SITE,
         type=_BOX,

@@ -1,7 +1,8 @@
 """Real-time factor of the physics warehouse, bare and under the grid-action controller.
 
 ``agvsim bench physics`` prints a table for 1, 5, 10 and 50 AGVs (``--n-agvs``) on the paper
-warehouse. The AGVs start on every other cell of the horizontal aisles and shuttle east and west
+warehouse (``--layout``), for the wheeled AGV model or, side by side, each of ``--agv-model``
+(:func:`~agvsim.physics.config.model_config`: the planar model on its own step). The AGVs start on every other cell of the horizontal aisles and shuttle east and west
 in lockstep, so every macro-step moves every AGV (a 180 degree turn and one cell, about 4.6 s
 of simulated time) and no two AGVs ever meet. The controller figure is
 :meth:`PhysicsDriver.macro_step` (control law, divergence checks, contact sampling and metrics
@@ -28,6 +29,8 @@ class BenchResult:
 
     n_agvs: int
     """AGVs in the warehouse."""
+    agv_model: str
+    """``PhysicsConfig.agv_model`` measured."""
     sim_seconds: float
     """Simulated seconds per measurement."""
     bare_rtf: float
@@ -90,18 +93,17 @@ def benchmark_realtime(
     def replay(commands: list[np.ndarray]) -> float:
         driver.reset()
         t = time.perf_counter()
-        for wheels in commands:
-            d.ctrl[motors] = wheels
+        for ctrl in commands:
+            d.ctrl[:] = ctrl
             mujoco.mj_step(m, d, cfg.control_decimation)
         return time.perf_counter() - t
 
-    recorded: list[np.ndarray] = []
+    # The actuator commands as written (wheel speeds, or the planar model's servo velocities).
+    commands: list[np.ndarray] = []
     write = driver._write_ctrl
-    driver._write_ctrl = lambda wheels: (recorded.append(wheels.copy()), write(wheels))
+    driver._write_ctrl = lambda wheels: (write(wheels), commands.append(d.ctrl.copy()))
     _, _, n_macro = run(None)
     driver._write_ctrl = write
-    motors = driver.index.motor.reshape(-1)
-    commands = [w.reshape(-1) for w in recorded]
     wall, bare_wall = np.inf, np.inf
     for _ in range(max(1, repeats)):
         sim, w, count = run(n_macro)
@@ -110,6 +112,7 @@ def benchmark_realtime(
     bare_sim = len(commands) * cfg.control_dt
     return BenchResult(
         n_agvs=n_agvs,
+        agv_model=cfg.agv_model,
         sim_seconds=sim,
         bare_rtf=bare_sim / bare_wall,
         controller_rtf=sim / wall,

@@ -17,6 +17,9 @@ from ..typed import check, field_error, setting
 
 Integrator = Literal["euler", "implicit", "implicitfast", "rk4"]
 INTEGRATORS = get_args(Integrator)
+AGVModel = Literal["wheeled", "planar"]
+AGV_MODELS = get_args(AGVModel)
+"""The AGV models :class:`PhysicsConfig` can build (``agv_model``)."""
 
 
 @dataclass(frozen=True)
@@ -277,6 +280,13 @@ class PhysicsConfig:
     """Default offscreen frame width, pixels (a multiple of 16 for video encoders)."""
     render_height: int = setting(480, ge=1)
     """Default offscreen frame height, pixels (a multiple of 16 for video encoders)."""
+    agv_model: AGVModel = "wheeled"
+    """How each AGV is simulated. ``wheeled`` (the reference): a freejoint chassis on two driven
+    wheel hinges and two casters that touch the floor. ``planar``: the same chassis, footprint,
+    mass and sensors on three joints (slide x, slide y, yaw) with no floor contact, driven by
+    two velocity servos that act on the chassis as the wheels' motors would (the same wheel
+    speed commands, gains and torque limits) and a sideways servo for the tyres' grip: 3 degrees
+    of freedom and no contacts per AGV instead of 8 and 4, for fleets too large for the wheels."""
     agv: AGVConfig = field(default_factory=AGVConfig)
     """Parameters shared by every AGV."""
     controller: ControllerConfig = field(default_factory=ControllerConfig)
@@ -292,7 +302,7 @@ class PhysicsConfig:
             )
         if self.pillar_size > self.cell_size:
             raise field_error("pillar_size", self.pillar_size, f"at most cell_size ({self.cell_size})")
-        if self.agv.wheel_timeconst < 2 * self.timestep:
+        if self.agv_model == "wheeled" and self.agv.wheel_timeconst < 2 * self.timestep:
             raise field_error(
                 "agv.wheel_timeconst",
                 self.agv.wheel_timeconst,
@@ -315,3 +325,30 @@ class PhysicsConfig:
 def config_dict(cfg) -> dict:
     """Plain nested dict of a config (for checkpoints and logs)."""
     return asdict(cfg)
+
+
+PLANAR_TIMESTEP = 0.01
+"""Physics step of :func:`model_config`'s planar model, seconds: with no wheel-floor contact to
+resolve (the wheeled model's 4 ms tyre time constant needs 2 ms steps), the planar AGV's
+velocity servos and chassis contacts are stable at 10 ms, and its moves take the wheeled
+model's times to the control tick (``tests/physics/test_planar.py``)."""
+
+
+def model_config(agv_model: str, base: PhysicsConfig | None = None) -> PhysicsConfig:
+    """The physics config that simulates ``agv_model`` (one of :data:`AGV_MODELS`) as intended.
+
+    ``wheeled``: ``base`` (default :class:`PhysicsConfig()`) as it is. ``planar``: ``base`` with
+    the planar model on a :data:`PLANAR_TIMESTEP` step, the control decimation adjusted so that
+    the controller still runs every ``base.control_dt`` seconds (50 Hz by default).
+    """
+    from dataclasses import replace
+
+    base = base or PhysicsConfig()
+    if agv_model not in AGV_MODELS:
+        raise field_error("agv_model", agv_model, "one of " + ", ".join(AGV_MODELS))
+    if agv_model == "wheeled":
+        return replace(base, agv_model="wheeled")
+    decimation = max(1, round(base.control_dt / PLANAR_TIMESTEP))
+    return replace(
+        base, agv_model="planar", timestep=base.control_dt / decimation, control_decimation=decimation
+    )

@@ -26,6 +26,7 @@ from .fidelity import Fidelity
 from .frames import xy_to_cell
 from .index import CONTACT_KINDS, ModelIndex
 from .model import build_model, default_start_cells
+from .planar import planar_writer
 from .sim import CheckedStepper, PlanarReader, contact_pairs, planar_arrays, planar_state, set_poses
 
 
@@ -138,7 +139,9 @@ class PhysicsDriver:
         self._work_at = np.stack([self.index.torque_history, self.index.speed_history])
         self._bumpers = _strided_view(self.data.sensordata, self.index.bumper)
         self._motor = self.index.motor.reshape(-1)
-        if np.array_equal(self._motor, np.arange(len(self._motor))):
+        if self.index.agv_model == "planar":  # wheel speeds become chassis servo commands
+            self._write_ctrl = planar_writer(self.data, self.index, self.cfg.agv)
+        elif np.array_equal(self._motor, np.arange(len(self._motor))):
             # Motors come first and in AGV order (the builder attaches AGVs one by one): write
             # the commands through a view instead of scattering them every tick.
             ctrl = self.data.ctrl[: len(self._motor)].reshape(n_agvs, 2)

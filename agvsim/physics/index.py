@@ -56,18 +56,23 @@ class ModelIndex:
     """Where each AGV's state, actuators and sensors live in ``mjData`` arrays."""
 
     n_agvs: int
+    agv_model: str
+    """``wheeled`` (a freejoint and two wheel hinges per AGV) or ``planar`` (slide x, slide y, yaw:
+    :data:`~agvsim.physics.names.PLANAR_JOINTS`), read from the model's joints."""
     chassis_body: np.ndarray
     """``[n]`` body id of each chassis."""
     pose_qpos: np.ndarray
-    """``[n, 7]`` qpos addresses of each freejoint: x, y, z, qw, qx, qy, qz."""
+    """``[n, 7]`` qpos addresses of each freejoint: x, y, z, qw, qx, qy, qz (planar: ``[n, 3]``,
+    x, y, yaw)."""
     planar_qvel: np.ndarray
     """``[n, 3]`` qvel addresses of world vx, vy and the yaw rate (local wz of a level body)."""
     free_dof: np.ndarray
-    """``[n, 6]`` dof addresses of each freejoint."""
+    """``[n, 6]`` dof addresses of each freejoint (planar: ``[n, 3]``, its three joints)."""
     wheel_qvel: np.ndarray
-    """``[n, 2]`` dof addresses of the left and right wheel hinges."""
+    """``[n, 2]`` dof addresses of the left and right wheel hinges (planar: ``[n, 0]``, none)."""
     motor: np.ndarray
-    """``[n, 2]`` actuator ids of the left and right wheel motors."""
+    """``[n, 2]`` actuator ids of the left and right wheel motors (planar: ``[n, 3]``, the x, y
+    and yaw servos of :data:`~agvsim.physics.names.PLANAR_SERVOS`)."""
     bumper: np.ndarray
     """``[n]`` sensordata address of each bumper touch sensor."""
     rangefinder: np.ndarray
@@ -81,9 +86,11 @@ class ModelIndex:
     geom_kind: np.ndarray
     """``[ngeom]`` column in :data:`CONTACT_KINDS` of each static collision geom, -1 otherwise."""
     torque_history: np.ndarray
-    """``[n, 2, nsample]`` ``mjData.history`` addresses of the recorded motor torques."""
+    """``[n, 2, nsample]`` ``mjData.history`` addresses of the recorded motor torques (planar:
+    ``[n, 3, nsample]``, the servos' forces)."""
     speed_history: np.ndarray
-    """``[n, 2, nsample]`` ``mjData.history`` addresses of the recorded wheel speeds."""
+    """``[n, 2, nsample]`` ``mjData.history`` addresses of the recorded wheel speeds (planar:
+    ``[n, 3, nsample]``, the servos' velocities)."""
     qpos_stride: int
     """``nq / n`` when qpos is exactly the AGVs' joints, AGV after AGV (0 otherwise)."""
     qvel_stride: int
@@ -101,10 +108,20 @@ class ModelIndex:
             return _ids(model, objtype, [N.agv_name(i, part) for i in range(n)])
 
         chassis = per_agv(obj.mjOBJ_BODY, N.CHASSIS)
-        root = per_agv(obj.mjOBJ_JOINT, N.FREEJOINT)
-        qadr, dadr = model.jnt_qposadr[root], model.jnt_dofadr[root]
-        wheels = np.stack([model.jnt_dofadr[per_agv(obj.mjOBJ_JOINT, w)] for w in N.WHEELS], axis=1)
-        motors = np.stack([per_agv(obj.mjOBJ_ACTUATOR, m) for m in N.MOTORS], axis=1)
+        planar = n > 0 and mujoco.mj_name2id(model, obj.mjOBJ_JOINT, N.agv_name(0, N.FREEJOINT)) < 0
+        if planar:
+            joints = np.stack([per_agv(obj.mjOBJ_JOINT, j) for j in N.PLANAR_JOINTS], axis=1)
+            qadr, dadr = model.jnt_qposadr[joints[:, 0]], model.jnt_dofadr[joints[:, 0]]
+            pose_qpos, free_dof = qadr[:, None] + np.arange(3), dadr[:, None] + np.arange(3)
+            planar_qvel, wheels, per_joints = free_dof, np.zeros((n, 0), dtype=np.int64), 3
+        else:
+            root = per_agv(obj.mjOBJ_JOINT, N.FREEJOINT)
+            qadr, dadr = model.jnt_qposadr[root], model.jnt_dofadr[root]
+            pose_qpos, free_dof = qadr[:, None] + np.arange(7), dadr[:, None] + np.arange(6)
+            planar_qvel, per_joints = dadr[:, None] + np.array([0, 1, 5]), None
+            wheels = np.stack([model.jnt_dofadr[per_agv(obj.mjOBJ_JOINT, w)] for w in N.WHEELS], axis=1)
+        drives = N.PLANAR_SERVOS if planar else N.MOTORS
+        motors = np.stack([per_agv(obj.mjOBJ_ACTUATOR, m) for m in drives], axis=1)
         bumper = model.sensor_adr[per_agv(obj.mjOBJ_SENSOR, N.BUMPER)]
         ranges = np.stack(
             [
@@ -113,8 +130,9 @@ class ModelIndex:
             ],
             axis=1,
         )
-        torque = np.stack([per_agv(obj.mjOBJ_SENSOR, N.MOTOR_TORQUE.format(m)) for m in N.MOTORS], axis=1)
-        speed = np.stack([per_agv(obj.mjOBJ_SENSOR, N.ENCODER_VEL.format(w)) for w in N.WHEELS], axis=1)
+        torque = np.stack([per_agv(obj.mjOBJ_SENSOR, N.MOTOR_TORQUE.format(m)) for m in drives], axis=1)
+        speeds = [N.SERVO_SPEED.format(m) for m in drives] if planar else map(N.ENCODER_VEL.format, N.WHEELS)
+        speed = np.stack([per_agv(obj.mjOBJ_SENSOR, name) for name in speeds], axis=1)
         body_agv = np.array([N.agv_index_of(model.body(b).name) for b in range(model.nbody)], dtype=np.int64)
         geom_kind = np.full(model.ngeom, -1, dtype=np.int64)
         for g in range(model.ngeom):
@@ -123,10 +141,11 @@ class ModelIndex:
                 geom_kind[g] = N.STATIC_KINDS.index(kind[0])
         index = cls(
             n_agvs=n,
+            agv_model="planar" if planar else "wheeled",
             chassis_body=chassis,
-            pose_qpos=qadr[:, None] + np.arange(7),
-            planar_qvel=dadr[:, None] + np.array([0, 1, 5]),
-            free_dof=dadr[:, None] + np.arange(6),
+            pose_qpos=pose_qpos,
+            planar_qvel=planar_qvel,
+            free_dof=free_dof,
             wheel_qvel=wheels,
             motor=motors,
             bumper=bumper,
@@ -137,8 +156,8 @@ class ModelIndex:
             geom_kind=geom_kind,
             torque_history=_history_values(model, torque),
             speed_history=_history_values(model, speed),
-            qpos_stride=_stride(qadr, model.nq, 7 + 2),
-            qvel_stride=_stride(dadr, model.nv, 6 + 2),
+            qpos_stride=_stride(qadr, model.nq, per_joints or 7 + 2),
+            qvel_stride=_stride(dadr, model.nv, per_joints or 6 + 2),
         )
         for value in vars(index).values():
             if isinstance(value, np.ndarray):

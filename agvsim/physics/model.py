@@ -19,7 +19,8 @@ What is in the model, and why it is cheap to step:
   (orthographic, frames the whole warehouse), ``perspective`` and ``track`` (follows AGV 0), and
   per AGV ``agv<i>/follow`` and ``agv<i>/onboard``;
 - AGVs from :func:`~agvsim.physics.agv.build_agv_spec`, attached with the prefix ``agv<i>/`` at
-  their start cells; their freejoint ``qpos0`` is that pose, so ``mj_resetData`` puts them back.
+  their start cells; their freejoint ``qpos0`` is that pose, so ``mj_resetData`` puts them back
+  (the planar model's joints get the same through :func:`~agvsim.physics.agv.place_planar`).
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ import numpy as np
 
 from ..layout import Cell, Layout
 from . import names as N
-from .agv import STATIC_BIT, add_floor_pairs, agv_colour, build_agv_spec, look_at_quat
+from .agv import STATIC_BIT, add_floor_pairs, agv_colour, build_agv_spec, look_at_quat, place_planar
 from .assets import model_assets, rack_filename
 from .config import PhysicsConfig
 from .covering import CellRect, cover_rectangles
@@ -101,7 +102,10 @@ def build_spec(
         frame = spec.worldbody.add_frame(pos=[xy[i, 0], xy[i, 1], 0.0], quat=yaw_quat(headings[i]))
         agv = build_agv_spec(cfg, rgba=agv_colour(i))
         frame.attach_body(agv.body(N.CHASSIS), N.agv_prefix(i), "")
-        add_floor_pairs(spec, N.agv_prefix(i), N.FLOOR, cfg)
+        if cfg.agv_model == "planar":  # no floor contact; qpos is the world pose
+            place_planar(spec, N.agv_prefix(i), xy[i, 0], xy[i, 1], headings[i])
+        else:
+            add_floor_pairs(spec, N.agv_prefix(i), N.FLOOR, cfg)
     return spec
 
 

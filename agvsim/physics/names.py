@@ -52,6 +52,15 @@ RANGE_DIRECTIONS = ("front", "back", "left", "right")
 RANGE_SITE = "range_{}_site"
 RANGEFINDER = "range_{}"
 """Rangefinder site and sensor names; format with one of :data:`RANGE_DIRECTIONS`."""
+PLANAR_JOINTS = ("slide_x", "slide_y", "yaw")
+"""Joints of a planar AGV (``PhysicsConfig.agv_model = "planar"``) in qpos order: world x, world
+y, heading; they replace the wheeled AGV's freejoint and wheel hinges."""
+PLANAR_SERVOS = ("drive_x", "drive_y", "drive_yaw")
+"""Velocity actuators of a planar AGV, one per joint of :data:`PLANAR_JOINTS`, in that order;
+they take the place of :data:`MOTORS`."""
+SERVO_SPEED = "{}_speed"
+"""Velocity sensor of a planar servo; format with a name of :data:`PLANAR_SERVOS` (its force
+sensor is :data:`MOTOR_TORQUE` of the same name)."""
 CAM_FOLLOW = "follow"
 """Chase camera fixed to each AGV's chassis, behind and above it."""
 CAM_ONBOARD = "onboard"

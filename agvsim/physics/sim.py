@@ -171,8 +171,11 @@ def set_poses(
     n = index.n_agvs
     xy = cell_to_xy(layout, np.asarray(cells).reshape(n), cell_size)
     yaw = np.zeros(n) if headings is None else np.broadcast_to(np.asarray(headings, dtype=np.float64), (n,))
-    z = model.qpos0[index.pose_qpos[:, 2]]
-    data.qpos[index.pose_qpos] = np.column_stack([xy, z, yaw_quat(yaw)])
+    if index.agv_model == "planar":  # qpos is the world pose (agv.place_planar)
+        data.qpos[index.pose_qpos] = np.column_stack([xy, yaw])
+    else:
+        z = model.qpos0[index.pose_qpos[:, 2]]
+        data.qpos[index.pose_qpos] = np.column_stack([xy, z, yaw_quat(yaw)])
     data.qvel[:] = 0.0
     data.qacc_warmstart[:] = 0.0
     data.ctrl[:] = 0.0
@@ -209,13 +212,20 @@ class PlanarReader:
     def __init__(self, data: mujoco.MjData, index: ModelIndex):
         self.data, self.index = data, index
         self._views = None
-        if index.qpos_stride and index.qvel_stride:
+        self._planar = index.agv_model == "planar"
+        if index.qpos_stride and index.qvel_stride and self._planar:
+            pose = data.qpos.reshape(index.n_agvs, index.qpos_stride).T
+            vel = data.qvel.reshape(index.n_agvs, index.qvel_stride).T
+            self._views = (pose, vel[0:2], vel[2])
+        elif index.qpos_stride and index.qvel_stride:
             pose = data.qpos.reshape(index.n_agvs, index.qpos_stride).T
             vel = data.qvel.reshape(index.n_agvs, index.qvel_stride).T
             self._views = (pose, vel[0:2], vel[5])
 
     def read(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``(xy [2, n] (rows x, y), yaw [n], speed [n], yaw_rate [n])``, fresh arrays."""
+        if self._planar:
+            return self._read_planar()
         if self._views is not None:
             pose, vxy, wz = self._views
         else:
@@ -230,6 +240,18 @@ class PlanarReader:
         s = 2.0 * (cross[0] + cross[1])  # R10: x axis, world y
         v = vxy[0] * c + vxy[1] * s
         return pose[0:2].copy(), np.arctan2(s, c), v, wz.copy()
+
+    def _read_planar(self):
+        """The planar model's read: qpos rows are x, y and the unwrapped heading."""
+        if self._views is not None:
+            pose, vxy, wz = self._views
+        else:
+            pose = self.data.qpos[self.index.pose_qpos].T  # rows x, y, yaw
+            vel = self.data.qvel[self.index.planar_qvel].T  # rows vx, vy, wz
+            vxy, wz = vel[0:2], vel[2]
+        yaw = pose[2]
+        v = vxy[0] * np.cos(yaw) + vxy[1] * np.sin(yaw)
+        return pose[0:2].copy(), np.remainder(yaw + np.pi, 2.0 * np.pi) - np.pi, v, wz.copy()
 
 
 # ------------------------------------------------------------------------------- contacts
