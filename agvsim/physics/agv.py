@@ -191,9 +191,12 @@ def place_planar(spec: mujoco.MjSpec, prefix: str, x: float, y: float, yaw: floa
     """
     c, s = np.cos(yaw), np.sin(yaw)
     slide_x, slide_y, hinge = (spec.joint(prefix + joint) for joint in N.PLANAR_JOINTS)
-    slide_x.axis, slide_x.ref = [c, -s, 0.0], x
-    slide_y.axis, slide_y.ref = [s, c, 0.0], y
-    hinge.ref = np.degrees(yaw) if spec.compiler.degree else yaw
+    angle = np.degrees(yaw) if spec.compiler.degree else yaw
+    # Spring references alike (the joints have no springs): mj_setConst, which the fidelity
+    # layer's variation calls, leaves qpos at them, as it leaves a freejoint at its qpos0.
+    slide_x.axis, slide_x.ref, slide_x.springref = [c, -s, 0.0], x, x
+    slide_y.axis, slide_y.ref, slide_y.springref = [s, c, 0.0], y, y
+    hinge.ref = hinge.springref = angle
 
 
 def _chassis_geoms(chassis, a: AGVConfig, rgba, mass: float) -> tuple[np.ndarray, float]:

@@ -78,12 +78,15 @@ class Fidelity:
             self._bodies = body
             self._mass0 = model.body_mass[body].copy()
             self._inertia0 = model.body_inertia[body].copy()
+            # The planar model has no tyres (no wheel-floor pairs): its friction draw changes nothing.
+            wheels = N.WHEELS if index.agv_model == "wheeled" else ()
             self._pairs = np.array(
                 [
-                    [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_PAIR, N.agv_name(i, w)) for w in N.WHEELS]
+                    [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_PAIR, N.agv_name(i, w)) for w in wheels]
                     for i in range(n)
-                ]
-            )
+                ],
+                dtype=np.int64,
+            ).reshape(n, len(wheels))
             self._friction0 = model.pair_friction[self._pairs].copy()
             self._force0 = model.actuator_forcerange[index.motor].copy()
         self.factors: dict[str, np.ndarray] = {}

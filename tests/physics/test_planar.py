@@ -151,3 +151,15 @@ def test_the_planar_rung_runs_on_request_and_is_compared_with_async(tmp_path):
         "## Planar against wheeled" in text
         and "Planar against" not in (tmp_path / "p" / "report.md").read_text()
     )
+
+
+def test_per_agv_variation_keeps_the_planar_agvs_on_their_cells():
+    from dataclasses import replace
+
+    from agvsim.physics.fidelity import VARIATION
+
+    driver = PhysicsDriver(SMALL, 2, replace(PLANAR, fidelity=VARIATION), start_headings=[0.5, 0.0])
+    driver.reset(noise_key=(1, 0))  # mj_setConst (the mass draw) must leave the start poses
+    xy, yaw = driver.poses()
+    assert np.allclose(xy, [[1.5, 6.5], [2.5, 6.5]]) and np.allclose(yaw, [0.5, 0.0])
+    assert driver.fidelity.factors["mass"].std() > 0
