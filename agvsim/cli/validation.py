@@ -44,7 +44,8 @@ def validate(
         seed: Seed of the task sets, the actor and the noise.
         scenario: A disruption scenario file (training/scenarios/*.toml), replayed in every rung.
         rungs: Rungs to run besides the grid world (default: all): async-grid lockstep async
-            async-reserve sensor-noise actuator-noise variation.
+            async-reserve sensor-noise actuator-noise variation; and, only when named, planar
+            (async with the planar AGV model; with async too, the report compares the two).
         layout: Preset name or layout file (with --policy; a checkpoint brings its own).
         n_agvs: AGVs (with --policy; a checkpoint brings its own).
         name: Report folder name (default: the checkpoint's file name or the policy).
