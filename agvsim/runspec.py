@@ -144,16 +144,19 @@ def resolve_run(
     seed: int = 0,
     greedy: bool = True,
     default_policy: str = "random",
+    movable: bool = True,
 ) -> RunSpec:
     """The run spec of a command's flags (see the module docstring); loads a checkpoint once.
 
     Without a checkpoint, ``policy`` (default ``default_policy``) runs on ``layout`` with a
     :class:`GridConfig` of ``n_agvs``, ``max_steps`` and ``lifelong`` (``None``: the grid's
-    defaults). With one, those flags must be left out or match it (:func:`check_checkpoint_flags`).
+    defaults). With one, those flags must be left out or match it (:func:`check_checkpoint_flags`),
+    unless it is a ``local``-observation checkpoint and the command can play it elsewhere
+    (``movable``; ``validate`` and ``render`` play a checkpoint on its own layout and fleet).
     """
     if checkpoint is not None:
         actor, lay, config = resolve_actor(checkpoint=checkpoint, greedy=greedy)
-        if config.obs == "local":  # runs any layout and fleet: the flags move it there
+        if movable and config.obs == "local":  # runs any layout and fleet: the flags move it there
             lay, config = move_checkpoint(
                 lay, config, layout, n_agvs=n_agvs, max_steps=max_steps, lifelong=lifelong
             )

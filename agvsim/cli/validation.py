@@ -72,7 +72,7 @@ def validate(
     if checkpoint is not None:  # --layout and --n-agvs must fit it (the file is read once per process)
         from ..runspec import resolve_run
 
-        resolve_run(checkpoint=checkpoint, layout=layout, n_agvs=n_agvs)
+        resolve_run(checkpoint=checkpoint, layout=layout, n_agvs=n_agvs, movable=False)  # its own, even local
     cfg = ValidateConfig(
         policy=policy,
         checkpoint=None if checkpoint is None else str(checkpoint),

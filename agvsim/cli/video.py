@@ -120,7 +120,12 @@ def render(
         from ..runspec import resolve_run
 
         resolve_run(
-            checkpoint=checkpoint, layout=layout, n_agvs=n_agvs, max_steps=max_steps, lifelong=lifelong
+            checkpoint=checkpoint,
+            layout=layout,
+            n_agvs=n_agvs,
+            max_steps=max_steps,
+            lifelong=lifelong,
+            movable=False,  # a film plays a checkpoint on its own layout and fleet, even a local one
         )
     config = (
         None if checkpoint is not None else GridConfig(n_agvs=n_agvs, max_steps=max_steps, lifelong=lifelong)

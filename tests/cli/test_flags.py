@@ -93,6 +93,7 @@ HONOURED = {
         "checkpoint": "the actors",
         "episodes": "episodes per case, checkpoints too",
         "max_steps": "the episode length of every case, checkpoints too",
+        "finished": "what finished AGVs do in episode mode (park or yield)",
         "lifelong_steps": "the lifelong episode of every case",
         "sweep_layout": "the sweep (planners only)",
         "sweep_n_agvs": "the sweep (planners only)",
@@ -213,3 +214,11 @@ def test_a_local_observation_checkpoint_takes_every_run_spec_flag(capsys, local_
     )
     out = json.loads(capsys.readouterr().out)
     assert out["n_agvs"] == 20
+
+
+@pytest.mark.slow
+def test_validate_plays_a_local_checkpoint_on_its_own_layout_and_says_so(capsys, local_checkpoint):
+    line = refused(
+        capsys, "validate", "--checkpoint", str(local_checkpoint), "--layout", "small", "--no-video"
+    )
+    assert line.startswith("agvsim: error: --layout small") and "trained on layout 'paper'" in line
