@@ -125,8 +125,9 @@ def check_curriculum(cfg, where: str | None = None) -> None:
 class Curriculum:
     """Where a run is in its curriculum, and the world of that place."""
 
-    def __init__(self, cfg, base: Layout):
-        self.cfg, self.base = cfg, base
+    def __init__(self, cfg, base: Layout, build_world):
+        """``build_world(cfg, layout)``: the trainer's world of a config on a layout."""
+        self.cfg, self.base, self._build_world = cfg, base, build_world
         self.stage, self.stage_start, self.draw, self.iterations = 0, 0, 0, 0
         self.agent_steps = 0
         self.layout_name = base.name
@@ -164,12 +165,10 @@ class Curriculum:
 
     def build(self, trainer) -> None:
         """Give ``trainer`` the world (and layout) of the current stage and draw, keeping its generator."""
-        from .train import build_world
-
         rng = trainer.core.rng
         trainer.layout = self.layout()
         self.layout_name = trainer.layout.name
-        trainer.core = build_world(self.stage_config(), trainer.layout)
+        trainer.core = self._build_world(self.stage_config(), trainer.layout)
         trainer.core.rng = rng
 
     def after_iteration(self, trainer, steps: int) -> None:

@@ -176,7 +176,7 @@ class Trainer:
         self.wall = 0.0
         self.last_update: dict[str, float] = {}
         self.keeper = KeepBest(self) if cfg.keep == "best" else None
-        self.curriculum = Curriculum(cfg, self.layout) if cfg.curriculum.active else None
+        self.curriculum = Curriculum(cfg, self.layout, build_world) if cfg.curriculum.active else None
         self.imitation: dict | None = None
         if saved is not None:
             self._restore(saved, checkpoint)
