@@ -81,3 +81,13 @@ def test_own_task_set_needs_fixed_tasks(tmp_path):
     with pytest.raises(ConfigError, match="eval_tasks"):
         _cfg(tmp_path, eval_tasks="own").validate()
     _cfg(tmp_path, eval_tasks="own", fixed_tasks=True).validate()
+
+
+@pytest.mark.slow
+def test_evaluations_leave_training_as_it_was(tmp_path):
+    for keep in ("last", "best"):
+        Trainer(_cfg(tmp_path / keep, keep=keep, episodes=4)).run(progress=False)
+    last, best = (tmp_path / k / "kb" for k in ("last", "best"))
+    assert (last / "metrics.csv").read_bytes() == (best / "metrics.csv").read_bytes()
+    a, b = (load_checkpoint(r / "checkpoint.pt")["model"] for r in (last, best))
+    assert all(torch.equal(a[k], b[k]) for k in a)
