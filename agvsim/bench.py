@@ -130,7 +130,7 @@ def bench_policy_step(wall_seconds: float, seed: int = 0, n: int = 200, window: 
     (:mod:`agvsim.planners.bench`). A fresh network: its speed does not depend on its weights."""
     import torch
 
-    from .planners.bench import LARGE, _row
+    from .planners.bench import LARGE, timing_row
     from .rl import TrainConfig
     from .rl.policy import build_policy
     from .rl.ppo import PolicyStep
@@ -161,8 +161,8 @@ def bench_policy_step(wall_seconds: float, seed: int = 0, n: int = 200, window: 
     finally:
         torch.set_num_threads(threads)
     return [
-        _row("local observation", layout, n, "step", observe_ms),
-        _row("local policy step", layout, n, "step", act_ms),
+        timing_row("local observation", layout, n, "step", observe_ms),
+        timing_row("local policy step", layout, n, "step", act_ms),
     ]
 
 

@@ -74,24 +74,6 @@ def blocked_moves(nxt: np.ndarray, occupied: np.ndarray, sensed: np.ndarray | No
     return blocked
 
 
-def spec_for(config):
-    """The observation layout of a grid config (``obs``, ``obs_window``, fleet, ``max_neighbours``)."""
-    if getattr(config, "obs", "paper") == "local":
-        from .observation_local import LocalSpec
-
-        return LocalSpec(config.obs_window)
-    return ObservationSpec.for_fleet(config.n_agvs, config.max_neighbours)
-
-
-def make_observer(layout: Layout, config):
-    """The observer ``config.obs`` names for ``layout`` (``config`` a :class:`~agvsim.grid.GridConfig`)."""
-    if getattr(config, "obs", "paper") == "local":
-        from .observation_local import LocalObserver
-
-        return LocalObserver(layout, config.obs_window)
-    return Observer(layout, config.n_agvs, config.max_neighbours)
-
-
 #: Layouts up to this many cells get a dense cell-to-cell distance table (16 MiB at most).
 DENSE_TABLE_CELLS = 2048
 

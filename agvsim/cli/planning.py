@@ -211,10 +211,11 @@ def bench_plan(wall_seconds: float = 2.0, seed: int = 0, json: bool = False) -> 
         seed: Seed of the instances.
         json: Print JSON (with the machine) instead of a table.
     """
+    from ..bench import bench_policy_step  # torch, only here
     from ..planners.bench import bench_plan as run
 
     positive(wall_seconds=wall_seconds)
-    rows = run(wall_seconds, seed)
+    rows = [*run(wall_seconds, seed), *bench_policy_step(wall_seconds, seed)]
     columns = {
         "case": lambda r: r["case"],
         "layout": lambda r: r["layout"],

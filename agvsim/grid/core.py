@@ -49,7 +49,7 @@ import numpy as np
 from ..layout import Layout
 from ..metrics import COUNTERS, episode_summaries
 from ..moves import N_MOVES, QUARTER_TURNS, Move
-from ..observation import make_observer
+from ..observers import make_observer
 from ..reward import TERMS, as_dict, reward_terms, total
 from ..seeding import EnvGenerators
 from ..tasks import INBOUND, OUTBOUND, TaskBatch, TaskError, TaskGenerator

@@ -30,7 +30,8 @@ from .solvers import solver
 LARGE = WarehouseConfig(name="large-12x16", group_rows=12, group_cols=16)
 
 
-def _row(case: str, layout: Layout, n: int, unit: str, samples_ms: list[float]) -> dict:
+def timing_row(case: str, layout: Layout, n: int, unit: str, samples_ms: list[float]) -> dict:
+    """One row of ``bench plan``: the case, where it ran and its timings (mean, median, p99 ms)."""
     ms = np.asarray(samples_ms)
     return {
         "case": case,
@@ -59,7 +60,7 @@ def bench_pibt_step(wall_seconds: float, seed: int = 0, n: int = 200) -> dict:
         for i, c in enumerate(cells):
             if c == targets[i]:
                 targets[i] = int(rng.choice(layout.free_cells))
-    return _row("pibt step", layout, n, "step", times)
+    return timing_row("pibt step", layout, n, "step", times)
 
 
 def bench_solver(name: str, wall_seconds: float, seed: int = 0, n: int = 10) -> dict:
@@ -73,7 +74,7 @@ def bench_solver(name: str, wall_seconds: float, seed: int = 0, n: int = 10) -> 
         if result.solved:
             per_task.append(1e3 * result.seconds / n)
         k += 1
-    row = _row(f"{name} plan", layout, n, "AGV-task", per_task)
+    row = timing_row(f"{name} plan", layout, n, "AGV-task", per_task)
     row["solved"] = f"{len(per_task)}/{k - seed}"
     return row
 
@@ -93,17 +94,14 @@ def bench_actor(name: str, wall_seconds: float, seed: int = 0, n: int = 50) -> d
     while not samples or time.perf_counter() - begin < wall_seconds:
         run_episodes(world, actor, 1, seed=seed + len(samples), stop=Stop(steps=steps))
         samples.append(actor.stats.ms_per_step)
-    return _row(f"{name} actor", layout, n, "world step", samples)
+    return timing_row(f"{name} actor", layout, n, "world step", samples)
 
 
 def bench_plan(wall_seconds: float = 2.0, seed: int = 0) -> list[dict]:
     """Every case of the module docstring, about ``wall_seconds`` each."""
-    from ..bench import bench_policy_step  # torch, only when asked
-
     return [
         bench_pibt_step(wall_seconds, seed),
         bench_solver("prioritised", wall_seconds, seed),
         bench_actor("pibt", wall_seconds, seed),
         bench_actor("prioritised", wall_seconds, seed),
-        *bench_policy_step(wall_seconds, seed),
     ]

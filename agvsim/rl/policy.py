@@ -23,8 +23,9 @@ from typing import NamedTuple
 
 from ..grid import GridConfig
 from ..layout import Layout
-from ..observation import ObservationSpec, spec_for
+from ..observation import ObservationSpec
 from ..observation_local import LocalSpec
+from ..observers import spec_for
 from .checkpoint import load_checkpoint, load_weights
 from .config import TrainConfig
 from .local_net import LocalActorCritic

@@ -17,8 +17,9 @@ from agvsim.grid import GridConfig, GridCore
 from agvsim.grid.lifecycle import PHASES
 from agvsim.layout import Layout, resolve_layout
 from agvsim.moves import Move
-from agvsim.observation import Observer, spec_for
+from agvsim.observation import Observer
 from agvsim.observation_local import CHANNELS, N_PHASES, LocalObserver, LocalSpec
+from agvsim.observers import spec_for
 from agvsim.rl.config import TrainConfig
 from agvsim.rl.local_net import LocalActorCritic
 from agvsim.rl.policy import build_policy, observation_spec
