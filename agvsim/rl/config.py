@@ -174,6 +174,7 @@ def check_options(cfg: TrainConfig, where: str | None = None) -> None:
         )
     if cfg.imitate is not None:
         from ..actors import actor_names
+        from ..worlds import world_entry
 
         names = [n for n in actor_names() if n != "random"]
         if cfg.imitate not in names:
@@ -182,7 +183,8 @@ def check_options(cfg: TrainConfig, where: str | None = None) -> None:
                 field="imitate",
                 where=where,
             )
-        if cfg.world != "grid":
+        world = world_entry(cfg.world)
+        if world.physical or world.out_of_step:  # the planner's moves are recorded step by step
             raise ConfigError(
                 f" = {cfg.world!r}: imitation plays the planner in the grid world", field="world", where=where
             )

@@ -226,7 +226,15 @@ def test_bench_plan_prints_json(capsys):
     data = json.loads(capsys.readouterr().out)
     assert data["bench"] == "plan"
     cases = {r["case"]: r for r in data["results"]}
-    assert set(cases) == {"pibt step", "prioritised plan", "pibt actor", "prioritised actor"}
+    assert set(cases) == {
+        "pibt step",
+        "prioritised plan",
+        "pibt actor",
+        "prioritised actor",
+        "local observation",
+        "local policy step",
+    }
+    assert cases["local policy step"]["n_agents"] == cases["pibt step"]["n_agents"]  # side by side
     assert cases["pibt step"]["n_agents"] == 200 and all(r["ms_mean"] > 0 for r in data["results"])
 
 
