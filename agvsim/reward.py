@@ -14,6 +14,8 @@ import numpy as np
 
 TERMS = ("r_d", "r_g", "r_w", "r_t", "r_o")
 """Names of the five reward terms, in the paper's order."""
+MAX_POTENTIAL_STEP = 1000.0
+"""With ``potential``, a change of distance larger than this (one end unreachable) counts as its sign."""
 
 
 @dataclass(frozen=True)
@@ -30,6 +32,11 @@ class RewardConfig:
     """``r_t``: every step an AGV is on duty."""
     obstacle: float = -2.0
     """``r_o``: running into a static obstacle or another AGV (the AGV stays where it was)."""
+    potential: bool = False
+    """``r_g`` times the change of distance instead of its sign (the paper): potential-based
+    shaping, so a loop earns nothing. With path distances on one-way lanes a legal move can take
+    an AGV many moves farther from its target but at most one closer, so the sign pays for
+    driving round a one-way loop; the change does not. On two-way lanes the two are equal."""
 
 
 def reach_term(cfg: RewardConfig, reached: np.ndarray, out: np.ndarray) -> None:
@@ -38,7 +45,12 @@ def reach_term(cfg: RewardConfig, reached: np.ndarray, out: np.ndarray) -> None:
 
 def progress_term(cfg: RewardConfig, d_old: np.ndarray, d_new: np.ndarray, on_duty: np.ndarray, out) -> None:
     # Both distances come from the same table, so "unchanged" is an exact comparison.
-    np.multiply(np.sign(d_old - d_new), on_duty * cfg.progress, out=out)
+    delta = d_old - d_new
+    if cfg.potential:  # a distance to or from nowhere (UNREACHABLE) still counts as its sign
+        delta = np.where(np.abs(delta) > MAX_POTENTIAL_STEP, np.sign(delta), delta)
+    else:
+        delta = np.sign(delta)
+    np.multiply(delta, on_duty * cfg.progress, out=out)
 
 
 def wait_term(cfg: RewardConfig, waited: np.ndarray, out: np.ndarray) -> None:
