@@ -67,31 +67,27 @@ def cbs_paths(graph: PlanGraph, cells: list[int], goals: list[int], time_limit: 
 
     CBS searches the layout's own graph: the AGVs blocked in ``graph`` take part, staying put
     (a plan that moves one is refused too)."""
-    blocked = {c for c in cells if graph.succ[c] == (c,)}
-    try:
-        seqs = [[g] for g in queue_goals(graph, cells, goals)]
-        result = cbs(graph.layout, cells, seqs, time_limit=time_limit)
-    except PlanError:  # e.g. two AGVs heading for the same output point
-        return None
-    if not result.solved:
-        return None
-    paths = list(result.paths)
-    if any(len(p) != 1 for p, c in zip(paths, cells, strict=True) if c in blocked):
-        return None
-    return paths
+    return _complete_plan(graph, cells, goals, lambda layout, c, s: cbs(layout, c, s, time_limit=time_limit))
 
 
 def lacam_paths(
     graph: PlanGraph, cells: list[int], goals: list[int], time_limit: float, rng: np.random.Generator
 ) -> list | None:
-    """A complete LaCAM plan from ``cells`` to ``goals`` (queued with :func:`queue_goals`), or None
-    when LaCAM has no answer in ``time_limit``, queue cells clash, or the plan moves an AGV that
-    ``graph`` blocks (LaCAM searches the layout's own graph, as CBS does)."""
+    """A complete LaCAM plan from ``cells`` to ``goals``, or None, as :func:`cbs_paths` (LaCAM too
+    searches the layout's own graph)."""
+    return _complete_plan(
+        graph, cells, goals, lambda layout, c, s: lacam(layout, c, s, time_limit=time_limit, rng=rng)
+    )
+
+
+def _complete_plan(graph: PlanGraph, cells: list[int], goals: list[int], solve) -> list | None:
+    """``solve(layout, cells, goal_seqs)`` on the queued goals; None when it refuses the instance,
+    finds no plan, or moves an AGV that ``graph`` blocks."""
     blocked = {c for c in cells if graph.succ[c] == (c,)}
     try:
         seqs = [[g] for g in queue_goals(graph, cells, goals)]
-        result = lacam(graph.layout, cells, seqs, time_limit=time_limit, rng=rng)
-    except PlanError:
+        result = solve(graph.layout, cells, seqs)
+    except PlanError:  # e.g. two AGVs heading for the same output point
         return None
     if not result.solved:
         return None
