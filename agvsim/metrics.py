@@ -10,8 +10,10 @@ from its assignment to its drop-off.
 
 from __future__ import annotations
 
+import csv
+import io
 import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -214,3 +216,14 @@ def label(name: str) -> str:
 def format_metric(name: str, value: float) -> str:
     """One value of metric ``name`` as tables show it."""
     return metric(name).format(value)
+
+
+def csv_text(rows: Iterable[dict], fields: Sequence[str]) -> str:
+    """Rows of metrics as CSV text with a header, floats to 6 significant digits: the one format of
+    a run's ``metrics.csv`` and ``evals.csv``."""
+    out = io.StringIO()
+    writer = csv.DictWriter(out, fieldnames=list(fields), lineterminator="\n")
+    writer.writeheader()
+    for row in rows:
+        writer.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()})
+    return out.getvalue()

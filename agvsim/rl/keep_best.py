@@ -23,12 +23,11 @@ a killed run made after its last checkpoint).
 
 from __future__ import annotations
 
-import csv
 import dataclasses
-import io
 from pathlib import Path
 
 from ..atomic import write_text_atomic
+from ..metrics import csv_text
 from .checkpoint import save_checkpoint
 from .evaluate import evaluate_policy, summarise_runs
 
@@ -95,7 +94,7 @@ class KeepBest:
         for key in ("reward", "tasks_done", "success", "conflicts"):
             writer.add_scalar(f"eval/{key}", means[key], t.env_steps)
         writer.add_scalar("eval/best_reward", self.best["reward"], t.env_steps)
-        write_text_atomic(t.run_dir / EVALS, evals_csv(self.evals))
+        write_text_atomic(t.run_dir / EVALS, csv_text(self.evals, EVAL_FIELDS))
         return row
 
     # ------------------------------------------------------------------ state
@@ -109,15 +108,6 @@ class KeepBest:
 
     def summary(self) -> dict:
         return {"best": self.best, "evaluations": len(self.evals)}
-
-
-def evals_csv(rows: list[dict]) -> str:
-    out = io.StringIO()
-    writer = csv.DictWriter(out, fieldnames=EVAL_FIELDS, lineterminator="\n")
-    writer.writeheader()
-    for row in rows:
-        writer.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()})
-    return out.getvalue()
 
 
 def eval_config(cfg, n_agvs: int):

@@ -31,9 +31,7 @@ iteration (:mod:`agvsim.rl.imitation`), ``curriculum`` changes fleet and layout 
 from __future__ import annotations
 
 import contextlib
-import csv
 import functools
-import io
 import json
 import signal
 import time
@@ -46,7 +44,7 @@ import torch
 from .. import tomlio
 from ..atomic import write_text_atomic
 from ..layout import PRESETS, Layout, layout_record, layout_sha256, resolve_layout
-from ..metrics import TRAINING_CSV
+from ..metrics import TRAINING_CSV, csv_text
 from ..worlds import make_world, world_entry
 from .checkpoint import (
     CheckpointError,
@@ -433,12 +431,8 @@ def _resumed_layout(embedded: Layout, started_on: str, name: str, path: Path) ->
 
 
 def rows_to_csv(rows: list[dict]) -> str:
-    out = io.StringIO()
-    writer = csv.DictWriter(out, fieldnames=CSV_FIELDS, lineterminator="\n")
-    writer.writeheader()
-    for row in rows:
-        writer.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()})
-    return out.getvalue()
+    """A run's ``metrics.csv``: one row per episode."""
+    return csv_text(rows, CSV_FIELDS)
 
 
 class _NoWriter:
