@@ -97,7 +97,9 @@ class CompareConfig:
     fleets: tuple[int, ...] = (5, 10, 50)
     planners: tuple[str, ...] = PLANNERS
     checkpoints: tuple[str, ...] = ()
-    """Trained checkpoints; each runs on its own layout and fleet size, where the planners run too."""
+    """Trained checkpoints; each runs on its own layout and fleet size, where the planners run too,
+    but a ``local``-observation one (any layout and fleet) runs in every case and in the sweep,
+    greedy and behind the PIBT collision shield."""
     episodes: int = 5
     max_steps: int = 300
     """Step budget of an episode-mode episode (the paper's 50 is too short for 50 AGVs to finish)."""
@@ -217,20 +219,34 @@ def measure_lifelong(
 
 
 # ---------------------------------------------------------------------- the comparison
-ActorSpec = tuple[str, Callable[[Layout, GridConfig], object]]
+ActorSpec = tuple[str, Callable[[Layout, GridConfig], object], dict]
+"""Row name, actor maker, and the grid settings its world needs on top of the case's (a
+``local``-observation checkpoint: its observation; planners: none)."""
 
 
 def _planner(name: str) -> ActorSpec:
     from .actors import make_actor
 
-    return name, lambda layout, config: make_actor(name, layout, config)
+    return name, lambda layout, config: make_actor(name, layout, config), {}
+
+
+def _fleet_free_specs(path, actor, grid: GridConfig) -> list[ActorSpec]:
+    """A ``local``-observation checkpoint runs in every case: greedy, and behind ``--shield pibt``."""
+    from .execution.shield import with_shield
+
+    label, obs = checkpoint_label(path, actor), {"obs": grid.obs, "obs_window": grid.obs_window}
+    return [
+        (label, lambda layout, config, a=actor: a, obs),
+        (f"{label} + shield", lambda layout, config, a=actor: with_shield(a, "pibt", "grid"), obs),
+    ]
 
 
 def checkpoint_label(path, actor) -> str:
     """A short row name for a checkpoint: its run's folder and method, e.g. ``paper-5agv-lstm (lstm)``."""
     path = Path(path)
     method = getattr(getattr(actor, "cfg", None), "method", "trained")
-    return f"{path.parent.name or path.stem} ({method})"
+    name = path.parent.name if path.name == "checkpoint.pt" else path.stem  # a run's, or a shipped file's
+    return f"{name or path.stem} ({method})"
 
 
 def run_compare(
@@ -251,8 +267,12 @@ def run_compare(
             specs = [_planner(p) for p in cfg.planners if fits(p, n)]
             grid = GridConfig(n_agvs=n, max_steps=cfg.max_steps, finished=cfg.finished)
             plan[(layout.name, n)] = (layout, grid, specs)
+    fleet_free: list[ActorSpec] = []
     for path in cfg.checkpoints:
         actor, layout, grid = resolve_actor(checkpoint=path)
+        if grid.obs == "local":
+            fleet_free += _fleet_free_specs(path, actor, grid)
+            continue
         key = (layout.name, grid.n_agvs)
         if key not in plan:
             specs = [_planner(p) for p in cfg.planners if fits(p, grid.n_agvs)]
@@ -261,12 +281,15 @@ def run_compare(
                 replace(grid, max_steps=cfg.max_steps, lifelong=False, finished=cfg.finished),
                 specs,
             )
-        plan[key][2].append((checkpoint_label(path, actor), lambda layout, config, a=actor: a))
+        plan[key][2].append((checkpoint_label(path, actor), lambda layout, config, a=actor: a, {}))
+    for _, _, specs in plan.values():
+        specs += fleet_free
     cases = []
-    for (lay_name, n), (layout, config, specs) in plan.items():
-        for name, make in specs:
+    for (lay_name, n), (layout, case_config, specs) in plan.items():
+        for name, make, needs in specs:
             begin = time.perf_counter()
             case = Case(lay_name, n, name)
+            config = replace(case_config, **needs) if needs else case_config
             case.values = measure_episodes(layout, config, make(layout, config), cfg.episodes, cfg.seed)
             lifelong = replace(config, lifelong=True, max_steps=cfg.lifelong_steps)
             case.values |= measure_lifelong(
@@ -277,16 +300,19 @@ def run_compare(
     sweep = []
     layout = sweep_layout
     for n in cfg.sweep_fleets:
-        for name in cfg.sweep_planners:
-            if not fits(name, n) or name == "prioritised" and n > cfg.sweep_prioritised_max_agvs:
+        swept = [_planner(name) for name in cfg.sweep_planners]
+        for name, make, needs in swept + fleet_free:
+            if name in cfg.sweep_planners and (
+                not fits(name, n) or name == "prioritised" and n > cfg.sweep_prioritised_max_agvs
+            ):
                 continue
             begin = time.perf_counter()
-            config = GridConfig(n_agvs=n, max_steps=cfg.sweep_steps, lifelong=True)
+            config = GridConfig(n_agvs=n, max_steps=cfg.sweep_steps, lifelong=True, **needs)
             case = Case(layout.name, n, name)
             case.values = measure_lifelong(
                 layout,
                 config,
-                _planner(name)[1](layout, config),
+                make(layout, config),
                 cfg.sweep_steps,
                 cfg.seed,
                 cfg.deadlock_window,
