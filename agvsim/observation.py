@@ -25,6 +25,7 @@ fleet-size- and layout-independent window of :mod:`agvsim.observation_local` (``
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -63,12 +64,20 @@ class ObservationSpec:
         return cls(n_neighbours=max(1, min(n_agvs - 1, max_neighbours)))
 
 
+@functools.lru_cache(maxsize=16)
+def _env_offsets(n_envs: int, n_cells: int) -> np.ndarray:
+    """``[E, 1, 1]`` where each env's cells start in a flat ``[E * cells]`` array (cached: the
+    mask is computed every step, and the same few batch shapes recur)."""
+    offset = (np.arange(n_envs) * n_cells)[:, None, None]
+    offset.flags.writeable = False
+    return offset
+
+
 def blocked_moves(nxt: np.ndarray, occupied: np.ndarray, sensed: np.ndarray | None) -> np.ndarray:
     """``[E, N, 4]`` bool: the four moves of each AGV blocked by an AGV (``occupied`` ``[E, cells]``
     at the cell ``nxt`` ``[E, N, 5]`` each move leads to; a refused move leads back to the AGV's
     own, occupied cell) or by ``sensed``: the action mask's one rule, whatever the observation."""
-    offset = (np.arange(nxt.shape[0]) * occupied.shape[1])[:, None, None]
-    blocked = occupied.reshape(-1)[nxt[..., 1:] + offset]
+    blocked = occupied.reshape(-1)[nxt[..., 1:] + _env_offsets(nxt.shape[0], occupied.shape[1])]
     if sensed is not None:
         blocked |= sensed
     return blocked

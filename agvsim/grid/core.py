@@ -326,7 +326,7 @@ class GridCore(TaskLifecycle, YieldRule):
             conflict=refused,
             obstacle_hit=hits,
             finished=self.done & ~done_before,
-            failed=np.zeros_like(delivered),
+            failed=np.zeros(delivered.shape, dtype=bool),
             refused=refused_any,
         )
 
