@@ -153,6 +153,10 @@ def rung_job(job: dict) -> dict:
         job["policy"], job["checkpoint"], resolve_layout(job["layout"]), config
     )
     act = with_backoff(shielded(act, job.get("shield"), job["rung"]), job.get("backoff"))
+    if job.get("execution") is not None:
+        from .execution.rolled import with_execution
+
+        act = with_execution(act, job["execution"], config, job.get("execution_window"))
     first = job.get("first", 0)
     world = build_world(job["rung"], layout, config, job["episodes"], job["seed"])
     timeline = Timeline()
@@ -163,6 +167,12 @@ def rung_job(job: dict) -> dict:
 
         moves = MoveLog()
         hooks.append(moves)
+    spent = None
+    if job.get("execution") is not None:
+        from .execution.adg import MakespanHook
+
+        spent = MakespanHook(act)
+        hooks.append(spent)
     scenario = None
     if job["scenario"] is not None:
         from .scenarios import ScenarioHook
@@ -178,6 +188,8 @@ def rung_job(job: dict) -> dict:
         row.update(timeline.episodes[k])
         if scenario is not None:
             row["scenario"] = scenario.reports[k]
+        if spent is not None:  # planned against executed makespan of the episode's plans
+            row["adg_makespan"] = spent.results[k].as_dict()
         episodes.append(row)
     # Moves end on control ticks (20 ms): a millisecond keeps every duration and the JSON small.
     durations = [round(d, 3) for e in episodes for d in e.pop("move_durations")]
@@ -200,6 +212,15 @@ def with_backoff(actor, patience: int | None):
     from .backoff import BackOff
 
     return BackOff(actor, patience)
+
+
+def executed(actor, cfg: ValidateConfig, config: GridConfig):
+    """``actor`` under ``cfg.execution`` (:mod:`agvsim.execution.rolled`), or as it is."""
+    if cfg.execution is None:
+        return actor
+    from .execution.rolled import with_execution
+
+    return with_execution(actor, cfg.execution, config, cfg.execution_window)
 
 
 def shielded(actor, shield: str | None, rung: str):
@@ -373,6 +394,10 @@ class ValidateConfig:
     """Wrap the actor in random back-off after this many waits (:mod:`agvsim.backoff`), every rung."""
     shield: str | None = None
     """Put a learned actor behind this collision shield (``pibt``, :mod:`agvsim.execution.shield`), every rung."""
+    execution: str | None = None
+    """Execute the actor through ADGs of rolled-out plans (``adg``, :mod:`agvsim.execution.rolled`), every rung."""
+    execution_window: int | None = None
+    """Steps rolled out per plan with ``execution`` (None: :data:`agvsim.execution.rolled.WINDOW`)."""
     thresholds: Thresholds = field(default_factory=Thresholds)
 
     def __post_init__(self):
@@ -391,6 +416,10 @@ def run_validation(cfg: ValidateConfig) -> dict:
         from .scenarios import load
 
         load(cfg.scenario)  # a bad file fails here, before any process starts
+    if cfg.execution is not None or cfg.execution_window is not None:
+        from .execution.rolled import check_execution
+
+        check_execution(cfg.execution, cfg.execution_window)  # before the report folder exists
     rungs = ("grid", *[r for r in ALL_RUNGS if r in cfg.rungs and r != "grid"])
     out = check_writable(Path(cfg.out_dir) / report_name(cfg), "--out-dir", folder=True)
     actor, layout, config = resolve_actor(  # a checkpoint is read here, once per process
@@ -414,6 +443,8 @@ def run_validation(cfg: ValidateConfig) -> dict:
         "backoff": cfg.backoff,
         "shield": cfg.shield,
     }
+    if cfg.execution is not None:  # only then: today's jobs and reports stay as they were
+        common |= {"execution": cfg.execution, "execution_window": cfg.execution_window}
     if all(rung in rungs for rung in COMPARED):
         common["compare"] = True
     jobs = plan_jobs(common, rungs, chunk_size(cfg.episodes, cfg.workers, cfg.chunk))
@@ -424,7 +455,8 @@ def run_validation(cfg: ValidateConfig) -> dict:
     report = {
         "actor": (cfg.checkpoint or cfg.policy)
         + ("" if cfg.backoff is None else f" with random back-off after {cfg.backoff} waits")
-        + ("" if cfg.shield is None else f" behind the {cfg.shield} collision shield"),
+        + ("" if cfg.shield is None else f" behind the {cfg.shield} collision shield")
+        + ("" if cfg.execution is None else f", {cfg.execution} execution"),
         "layout": layout.name,
         "n_agvs": config.n_agvs,
         "episodes": cfg.episodes,
@@ -493,7 +525,7 @@ def film(cfg: ValidateConfig, layout, config: GridConfig, rung: str, path: Path,
         speed=8.0,
         progress=False,
         world=world,
-        actor=with_backoff(shielded(actor, cfg.shield, rung), cfg.backoff),
+        actor=executed(with_backoff(shielded(actor, cfg.shield, rung), cfg.backoff), cfg, config),
     )
     return {"rung": rung, "path": path.name, "frames": done["frames"], "sim_time": done["sim_time"]}
 

@@ -97,6 +97,8 @@ def evaluate(
     world: WorldName = "grid",
     save_trace: Path | None = None,
     shield: str | None = None,
+    execution: str | None = None,
+    execution_window: int | None = None,
     json: bool = False,
 ) -> None:
     """Evaluate a checkpoint (greedy and sampled) or a policy on seeded task sets: route metrics.
@@ -117,6 +119,9 @@ def evaluate(
         save_trace: Also save episode 0 (greedy with --checkpoint) to this .npz file, for render --trace.
         shield: pibt: both modes behind a collision shield (agvsim.execution.shield): PIBT with
             priority inheritance over each AGV's move probabilities; no conflicts.
+        execution: adg: both modes executed through the action-dependency graphs of short plans
+            rolled out in the grid (agvsim.execution.rolled); deadlock-free out of step.
+        execution_window: Steps rolled out per plan with --execution adg (default 8; >= 1).
         json: Print the means per mode and every episode's metrics as JSON instead of a table.
     """
     from ..metrics import ROUTE_METRICS, format_metric
@@ -142,6 +147,12 @@ def evaluate(
 
         wrap = lambda act: with_shield(act, shield, world)  # noqa: E731
         actor = wrap(actor)
+    if execution is not None or execution_window is not None:  # refused here for a bad name or window
+        from ..execution.rolled import with_execution
+
+        inner = wrap or (lambda act: act)
+        wrap = lambda act: with_execution(inner(act), execution, grid, execution_window)  # noqa: E731
+        actor = with_execution(actor, execution, grid, execution_window)
     if checkpoint is not None:
         cfg, net = spec.actor.cfg, spec.actor.net  # the checkpoint, loaded once by the run spec
         cfg = dataclasses.replace(cfg, grid=grid)  # a local-observation one may have moved
@@ -151,12 +162,14 @@ def evaluate(
         )
         about = {"checkpoint": str(checkpoint), "method": cfg.method, "n_agvs": cfg.grid.n_agvs}
         about |= {"shield": shield} if shield is not None else {}
+        about |= {"execution": execution} if execution is not None else {}
         title = f"{checkpoint}: {cfg.method}, {cfg.grid.n_agvs} AGVs"
         title += "" if shield is None else f", shield {shield}"
     else:
         task_seed = seed if fixed else None
         runs = {name: evaluate_actor(actor, lay, grid, episodes, seed, task_seed, world)}
         about = {"policy": name, "layout": lay.name, "n_agvs": grid.n_agvs}
+        about |= {"execution": execution} if execution is not None else {}
         title = f"{name}: {grid.n_agvs} AGVs, layout {lay.name}"
     means = {mode: summarise_runs(results) for mode, results in runs.items()}
     if save_trace is not None:  # the run spec's actor: a checkpoint's acts greedily

@@ -23,6 +23,8 @@ def validate(
     chunk: int | None = None,
     backoff: int | None = None,
     shield: str | None = None,
+    execution: str | None = None,
+    execution_window: int | None = None,
     video: bool = True,
     max_agv_contacts: float = 0.0,
     max_shelf_contacts: float = 0.0,
@@ -56,6 +58,9 @@ def validate(
             decisions in a row while it could move takes a random allowed move (every rung).
         shield: pibt: a checkpoint's moves behind a collision shield (agvsim.execution.shield),
             every rung; not with --backoff.
+        execution: adg: execute the actor through the action-dependency graphs of short plans
+            rolled out in the grid (agvsim.execution.rolled), every rung.
+        execution_window: Steps rolled out per plan with --execution adg (default 8; >= 1).
         video: Also film one episode of the highest asynchronous rung, grid cells beside physics.
         max_agv_contacts: Most AGV-AGV contact ticks per episode for a rung to transfer.
         max_shelf_contacts: Most AGV-shelf contact ticks per episode for a rung to transfer.
@@ -88,6 +93,8 @@ def validate(
         chunk=chunk,
         backoff=backoff,
         shield=shield,
+        execution=execution,
+        execution_window=execution_window,
         video=video,
         thresholds=Thresholds(max_agv_contacts, max_shelf_contacts, max_deadlocks, completion_points),
     )

@@ -76,6 +76,8 @@ def rollout(
     max_steps: int = MAX_STEPS,
     lifelong: Switch = False,
     shield: str | None = None,
+    execution: str | None = None,
+    execution_window: int | None = None,
     json: bool = False,
 ) -> None:
     """Run seeded episodes of an actor (a policy name or a checkpoint) and print their route metrics.
@@ -94,6 +96,9 @@ def rollout(
         lifelong: AGVs keep taking new tasks (a checkpoint brings its own mode).
         shield: pibt: a collision shield over the checkpoint's moves (agvsim.execution.shield):
             PIBT with priority inheritance over each AGV's move probabilities; no conflicts.
+        execution: adg: execute the actor through the action-dependency graphs of short plans
+            rolled out in the grid (agvsim.execution.rolled); deadlock-free out of step.
+        execution_window: Steps rolled out per plan with --execution adg (default 8; >= 1).
         json: Print every episode's metrics and their mean as JSON instead of a table.
     """
     from ..rollout import play
@@ -111,17 +116,27 @@ def rollout(
         from ..execution.shield import with_shield
 
         spec = replace(spec, actor=with_shield(spec.actor, shield, world))
+    if execution is not None or execution_window is not None:
+        from dataclasses import replace
+
+        from ..execution.rolled import with_execution
+
+        spec = replace(spec, actor=with_execution(spec.actor, execution, spec.config, execution_window))
     actor, lay, cfg = spec.actor, spec.layout, spec.config
     results = play(spec, episodes)
+    spent = actor.makespan(0).summary() if execution is not None else None  # the last episode's plans
     if json:
         about = {"layout": lay.name, "policy": actor.name, "checkpoint": checkpoint, "world": world}
         about |= {"shield": shield} if shield is not None else {}
+        about |= {"execution": execution, "adg_makespan_env0": spent} if execution is not None else {}
         about |= {"n_agvs": cfg.n_agvs, "seed": seed, "max_steps": cfg.max_steps, "lifelong": cfg.lifelong}
         stats = mean_min_max(results)
         print_json({**about, "mean": {k: v[0] for k, v in stats.items()}, "episodes": results})
         return
     title = f"{actor.name}, {cfg.n_agvs} AGVs, layout {lay.name}, {world} world, seed {seed}"
     print_metrics(results, title=title)
+    if spent is not None:
+        print(f"ADG plans of env 0's last episode: {spent}")
 
 
 def mean_min_max(

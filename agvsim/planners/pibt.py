@@ -29,7 +29,7 @@ import numpy as np
 from ..layout import Layout
 from .graph import PlanGraph, as_cells, plan_graph
 from .instance import check_instance
-from .paths import PlanResult, trim
+from .paths import PlanError, PlanResult, trim
 
 
 def pibt_step(
@@ -241,12 +241,52 @@ class PIBT:
         """
         cells, goals = as_cells(cells), as_cells(goals)
         rotation = self.rng.integers(0, 5, self.n_agents).tolist() if orders is None else None
-        nxt = pibt_step(self.graph, cells, goals, self.priority, rotation, fixed, self.swap, orders)
-        assert nxt is not None  # only constraints that clash (``fixed``) can make a step fail
+        if len(set(cells)) < len(cells):
+            nxt = _shared_cells_step(self, cells, goals, rotation, fixed, orders)
+        else:
+            nxt = pibt_step(self.graph, cells, goals, self.priority, rotation, fixed, self.swap, orders)
+        if nxt is None:
+            raise PlanError(
+                f"PIBT: the constraints on agents {sorted(fixed or {})} leave no conflict-free step"
+            )
         priority, base = self.priority, self.base
         for i in range(self.n_agents):
             priority[i] = base[i] if nxt[i] == goals[i] else priority[i] + 1.0
         return nxt
+
+
+def _shared_cells_step(
+    fleet: PIBT, cells: list[int], goals: list[int], rotation, fixed, orders
+) -> list[int] | None:
+    """One step of ``fleet`` where some agents share a cell, which no grid allows but a physical
+    world can hand over (two AGVs whose centres are in one cell): the agents of a shared cell wait
+    there as one (nobody enters it) and the rest take a normal PIBT step around them."""
+    first: dict[int, int] = {}
+    for i, c in enumerate(cells):
+        first.setdefault(c, i)
+    keep = sorted(first.values())
+    shared = {c for c in cells if cells.count(c) > 1}
+    index = {i: k for k, i in enumerate(keep)}
+    sub_fixed = {index[i]: cells[i] for i in keep if cells[i] in shared}
+    for i, u in (fixed or {}).items():
+        if i in index and index[i] not in sub_fixed:
+            sub_fixed[index[i]] = u
+    step = pibt_step(
+        fleet.graph,
+        [cells[i] for i in keep],
+        [goals[i] for i in keep],
+        [fleet.priority[i] for i in keep],
+        None if rotation is None else [rotation[i] for i in keep],
+        sub_fixed,
+        fleet.swap,
+        None if orders is None else [orders[i] for i in keep],
+    )
+    if step is None:
+        return None
+    nxt = list(cells)
+    for k, i in enumerate(keep):
+        nxt[i] = step[k]
+    return nxt
 
 
 def pibt_solve(

@@ -32,6 +32,8 @@ HONOURED = {
         "checkpoint": "the actor",
         "world": "where the episodes run",
         "shield": "the actor behind a collision shield",
+        "execution": "the actor executed through ADGs of rolled-out plans",
+        "execution_window": "the steps rolled out per plan",
         "json": "the output format",
     },
     "evaluate": {
@@ -43,6 +45,8 @@ HONOURED = {
         "world": "where the episodes run",
         "save_trace": "episode 0 saved",
         "shield": "the actor behind a collision shield",
+        "execution": "the actor executed through ADGs of rolled-out plans",
+        "execution_window": "the steps rolled out per plan",
         "json": "the output format",
     },
     "validate": {
@@ -58,6 +62,8 @@ HONOURED = {
         "chunk": "episodes per job",
         "backoff": "the actor wrapped in back-off",
         "shield": "the actor behind a collision shield",
+        "execution": "the actor executed through ADGs of rolled-out plans",
+        "execution_window": "the steps rolled out per plan",
         "video": "the film",
         "max_agv_contacts": "a verdict threshold",
         "max_shelf_contacts": "a verdict threshold",
