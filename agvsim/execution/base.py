@@ -90,7 +90,7 @@ class PlannerActor:
             cells = pos[e].tolist()
             goals = _goals(graph, cells, target[e].tolist(), frozen[e].tolist())
             nxt = self._next_cells(e, view, graph, cells, goals)
-            moves[e] = _moves(self.layout, pos[e], nxt)
+            moves[e] = moves_to(self.layout, pos[e], nxt)
             took = time.perf_counter() - begin
             self.stats.steps += 1
             self.stats.seconds += took
@@ -130,7 +130,7 @@ def _goals(graph: PlanGraph, cells: list[int], targets: list[int], frozen: list[
     return out
 
 
-def _moves(layout: Layout, pos: np.ndarray, nxt) -> np.ndarray:
+def moves_to(layout: Layout, pos: np.ndarray, nxt) -> np.ndarray:
     """The move that takes each AGV from ``pos`` to ``nxt`` (``WAIT`` to stay, or where none does)."""
     match = layout.next_cell[pos] == np.asarray(nxt, dtype=np.int64)[:, None]  # [N, 5]; column 0 is WAIT
     return match.argmax(axis=1)

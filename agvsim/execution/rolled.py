@@ -42,7 +42,7 @@ from ..episode import FleetView
 from ..grid import GridConfig, GridCore
 from ..moves import Move
 from .adg import ADGExecution, Makespan, build_adg, is_acyclic, makespan
-from .base import PlanStats, _moves
+from .base import PlanStats, moves_to
 from .replan import plan_key
 
 __all__ = ["EXECUTIONS", "WINDOW", "RolledADG", "check_execution", "with_execution"]
@@ -145,7 +145,7 @@ class RolledADG:
                     continue
                 run.observe(cells, rdy, now)
             nxt = np.asarray(run.next_cells(rdy), dtype=np.int64)
-            moves[e] = _moves(self.layout, pos[e], nxt)
+            moves[e] = moves_to(self.layout, pos[e], nxt)
             start = ready[e]
             self._from[e, start] = pos[e][start]
             self._to[e, start] = self.layout.next_cell[pos[e][start], moves[e][start]]

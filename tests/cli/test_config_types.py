@@ -67,7 +67,7 @@ MORE = [
     ("ppo = [1, 2]\n", "field 'ppo' = [1, 2]: expected a table"),
     (
         "[grid.reward]\nspeed = 1\n",
-        "unknown field 'grid.reward.speed' (known: reach, progress, wait, step, obstacle)",
+        "unknown field 'grid.reward.speed' (known: reach, progress, wait, step, obstacle, potential)",
     ),
 ]
 
