@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Retrain the shipped checkpoints from their configs and write them to assets/checkpoints/,
 # so a user can evaluate and render a trained fleet without training first:
-#   training/ship_checkpoints.sh      (from anywhere; about 7 minutes per config on 2 cores)
+#   training/ship_checkpoints.sh      (from anywhere; about 7 minutes per config on 2 cores,
+#   the fleet-scale one about 25)
 # AGVSIM and PYTHON override the command and interpreter (default .venv/bin/agvsim, .venv/bin/python). Each run trains runs/<name>/ afresh
 # (same config and seed: the same weights), then its checkpoint.pt is copied to
 # assets/checkpoints/<name>.pt without the per-episode history ('rows', over 1 MB for 6000
@@ -13,10 +14,12 @@ cd "$(dirname "$0")/.."
 AGVSIM="${AGVSIM:-.venv/bin/agvsim}"
 PYTHON="${PYTHON:-.venv/bin/python}"
 mkdir -p assets/checkpoints
-for name in generalist-5agv-lstm generalist-10agv-lstm lifelong-5agv-lstm lifelong-10agv-lstm; do
+# ship CONFIG FILE TARGET: train training/CONFIG.toml afresh, ship runs/CONFIG/FILE as TARGET.pt.
+ship() {
+    local name="$1" file="$2" target="$3"
     rm -rf "runs/$name"
     "$AGVSIM" train --config "training/$name.toml" --quiet
-    "$PYTHON" - "runs/$name/checkpoint.pt" "assets/checkpoints/$name.pt" <<'PY'
+    "$PYTHON" - "runs/$name/$file" "assets/checkpoints/$target.pt" <<'PY'
 import sys
 
 import torch
@@ -30,5 +33,11 @@ payload = {key: value for key, value in data.items() if key not in ("format", "v
 save_checkpoint(target, {**payload, "rows": []})
 load_checkpoint(target)
 PY
-    echo "shipped assets/checkpoints/$name.pt ($(wc -c < "assets/checkpoints/$name.pt") bytes)"
+    echo "shipped assets/checkpoints/$target.pt ($(wc -c < "assets/checkpoints/$target.pt") bytes)"
+}
+for name in generalist-5agv-lstm generalist-10agv-lstm lifelong-5agv-lstm lifelong-10agv-lstm; do
+    ship "$name" checkpoint.pt "$name"
 done
+# The fleet-scale policy (README "Fleet-scale policy"): its last policy (best.pt, the best sum of
+# rewards of its evaluations, delivered half as many tasks), about 26 minutes on 2 cores.
+ship fleet-local-curriculum checkpoint.pt fleet-local-lstm

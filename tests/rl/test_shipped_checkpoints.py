@@ -20,6 +20,9 @@ GENERALIST_5 = CHECKPOINTS / "generalist-5agv-lstm.pt"
 GENERALIST_10 = CHECKPOINTS / "generalist-10agv-lstm.pt"
 LIFELONG_5 = CHECKPOINTS / "lifelong-5agv-lstm.pt"
 LIFELONG_10 = CHECKPOINTS / "lifelong-10agv-lstm.pt"
+FLEET = CHECKPOINTS / "fleet-local-lstm.pt"
+SHIPPED_FROM = {"fleet-local-lstm": "fleet-local-curriculum"}
+"""Shipped checkpoints whose config has another name (the ship script's ``ship CONFIG FILE TARGET``)."""
 
 # Greedy tasks delivered over episodes 0-3 of seed 12345 (20 tasks in all), with a margin below
 # what the shipped checkpoint does (18); shortest-path delivers 17 on the same sets.
@@ -59,6 +62,20 @@ def test_generalists_finish_their_tasks_on_a_fixed_seed(capsys, path, n_agvs, le
     assert all(run["obstacle_hits"] == 0 for run in greedy)
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize(("layout", "n_agvs"), [("paper", 5), ("family:heldout:7", 40)])
+def test_fleet_checkpoint_delivers_on_layouts_and_fleets_it_never_trained_on(capsys, layout, n_agvs):
+    # one local-observation checkpoint for any layout and fleet: lifelong, 60 steps, one episode
+    assert FLEET.stat().st_size < 5_000_000
+    argv = ["evaluate", "--checkpoint", str(FLEET), "--layout", layout, "--n-agvs", str(n_agvs)]
+    argv += ["--lifelong", "--max-steps", "60", "--episodes", "1", "--seed", "12345", "--json"]
+    assert main(argv) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["n_agvs"] == n_agvs
+    assert out["runs"]["greedy"][0]["tasks_done"] > 0
+    assert out["runs"]["greedy"][0]["obstacle_hits"] == 0
+
+
 def test_generalist_5agv_renders(capsys, tmp_path):
     from agvsim.render import read_video
 
@@ -74,7 +91,9 @@ def test_every_shipped_checkpoint_is_regenerated_by_the_ship_script():
 
     script = (ROOT / "training" / "ship_checkpoints.sh").read_text(encoding="utf-8")
     shipped = sorted(CHECKPOINTS.glob("*.pt"))
-    assert GENERALIST_5 in shipped and GENERALIST_10 in shipped
+    assert GENERALIST_5 in shipped and GENERALIST_10 in shipped and FLEET in shipped
     for path in shipped:
         assert path.stem in script
-        assert load_config(ROOT / "training" / f"{path.stem}.toml").name == path.stem
+        config = SHIPPED_FROM.get(path.stem, path.stem)
+        assert config in script
+        assert load_config(ROOT / "training" / f"{config}.toml").name == config
