@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import csv
+from pathlib import Path
+
 import pytest
 
 import agvsim.compare as compare_module
@@ -47,3 +50,18 @@ def test_an_unwritable_out_is_refused_before_any_case_runs(tmp_path, capsys, not
     assert main([*QUICK, "--n-agvs", "2", "--out", str(tmp_path / "file.txt" / "sub")]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--out" in err and "file.txt is a file, not a folder" in err
+
+
+@pytest.mark.slow
+def test_a_fleet_free_checkpoint_runs_in_every_case_and_the_sweep_greedy_and_shielded(tmp_path):
+    # the shipped local-observation checkpoint: no layout or fleet of its own, so every row
+    fleet = Path(__file__).resolve().parents[1] / "assets" / "checkpoints" / "fleet-local-lstm.pt"
+    out = tmp_path / "out"
+    flags = ["--n-agvs", "2", "3", "--policy", "pibt", "--checkpoint", str(fleet), "--out", str(out)]
+    sweep = ["--sweep-layout", "small", "--sweep-n-agvs", "2", "--sweep-steps", "10", "--quiet"]
+    assert main([*QUICK, *flags, *sweep]) == 0
+    cases = {(r["n_agvs"], r["actor"]) for r in csv.DictReader((out / "results.csv").open())}
+    rows = {"pibt", "fleet-local-lstm (lstm)", "fleet-local-lstm (lstm) + shield"}
+    assert cases == {(n, actor) for n in ("2", "3") for actor in rows}
+    swept = {r["actor"] for r in csv.DictReader((out / "sweep.csv").open())}
+    assert swept == rows
