@@ -152,11 +152,7 @@ def rung_job(job: dict) -> dict:
     act, layout, config = resolve_actor(
         job["policy"], job["checkpoint"], resolve_layout(job["layout"]), config
     )
-    act = with_backoff(shielded(act, job.get("shield"), job["rung"]), job.get("backoff"))
-    if job.get("execution") is not None:
-        from .execution.rolled import with_execution
-
-        act = with_execution(act, job["execution"], config, job.get("execution_window"))
+    act = layered(act, job, config, job["rung"])
     first = job.get("first", 0)
     world = build_world(job["rung"], layout, config, job["episodes"], job["seed"])
     timeline = Timeline()
@@ -205,32 +201,22 @@ def rung_job(job: dict) -> dict:
     return result
 
 
-def with_backoff(actor, patience: int | None):
-    """``actor``, wrapped in :class:`~agvsim.backoff.BackOff` when a ``patience`` is given."""
-    if patience is None:
-        return actor
-    from .backoff import BackOff
+def layered(actor, options, config: GridConfig, rung: str):
+    """``actor`` with the execution layers ``options`` ask for (``shield``, ``backoff``,
+    ``execution``, ``execution_window``: a :class:`ValidateConfig` or a job dict) in ``rung``'s
+    world (:func:`agvsim.execution.wrappers.wrapped`)."""
+    from .execution.wrappers import wrapped
 
-    return BackOff(actor, patience)
-
-
-def executed(actor, cfg: ValidateConfig, config: GridConfig):
-    """``actor`` under ``cfg.execution`` (:mod:`agvsim.execution.rolled`), or as it is."""
-    if cfg.execution is None:
-        return actor
-    from .execution.rolled import with_execution
-
-    return with_execution(actor, cfg.execution, config, cfg.execution_window)
-
-
-def shielded(actor, shield: str | None, rung: str):
-    """``actor`` behind collision shield ``shield`` (:mod:`agvsim.execution.shield`) in ``rung``'s
-    world, or as it is when ``shield`` is None."""
-    if shield is None:
-        return actor
-    from .execution.shield import with_shield
-
-    return with_shield(actor, shield, LADDER[rung][0])
+    get = options.get if isinstance(options, dict) else lambda name: getattr(options, name)
+    return wrapped(
+        actor,
+        config,
+        LADDER[rung][0],
+        shield=get("shield"),
+        backoff=get("backoff"),
+        execution=get("execution"),
+        window=get("execution_window"),
+    )
 
 
 _SLOWEST_FIRST = (*ALL_RUNGS[:0:-1], "grid")
@@ -431,7 +417,9 @@ def run_validation(cfg: ValidateConfig) -> dict:
     if cfg.shield is not None:  # an unknown shield, a --policy or back-off beside it: refused here
         if cfg.backoff is not None:
             raise ValueError("--shield with --backoff: choose one (back-off's random moves undo the shield)")
-        shielded(actor, cfg.shield, "grid")
+        from .execution.shield import with_shield
+
+        with_shield(actor, cfg.shield, "grid")
     common = {
         "policy": cfg.policy,
         "checkpoint": cfg.checkpoint,
@@ -525,7 +513,7 @@ def film(cfg: ValidateConfig, layout, config: GridConfig, rung: str, path: Path,
         speed=8.0,
         progress=False,
         world=world,
-        actor=executed(with_backoff(shielded(actor, cfg.shield, rung), cfg.backoff), cfg, config),
+        actor=layered(actor, cfg, config, rung),
     )
     return {"rung": rung, "path": path.name, "frames": done["frames"], "sim_time": done["sim_time"]}
 

@@ -142,17 +142,13 @@ def evaluate(
     )  # fmt: skip
     actor, lay, grid = spec.actor, spec.layout, spec.config
     wrap = None
-    if shield is not None:  # refused here for an unknown name or a --policy
-        from ..execution.shield import with_shield
+    if shield is not None or execution is not None or execution_window is not None:
+        from ..execution.wrappers import wrapped  # refused here for a bad shield, execution or window
 
-        wrap = lambda act: with_shield(act, shield, world)  # noqa: E731
+        def wrap(act):
+            return wrapped(act, grid, world, shield=shield, execution=execution, window=execution_window)
+
         actor = wrap(actor)
-    if execution is not None or execution_window is not None:  # refused here for a bad name or window
-        from ..execution.rolled import with_execution
-
-        inner = wrap or (lambda act: act)
-        wrap = lambda act: with_execution(inner(act), execution, grid, execution_window)  # noqa: E731
-        actor = with_execution(actor, execution, grid, execution_window)
     if checkpoint is not None:
         cfg, net = spec.actor.cfg, spec.actor.net  # the checkpoint, loaded once by the run spec
         cfg = dataclasses.replace(cfg, grid=grid)  # a local-observation one may have moved

@@ -110,18 +110,15 @@ def rollout(
         policy=name, checkpoint=checkpoint, layout=layout, n_agvs=n_agvs, max_steps=max_steps,
         lifelong=lifelong, world=world, seed=seed,
     )  # fmt: skip
-    if shield is not None:
+    if shield is not None or execution is not None or execution_window is not None:
         from dataclasses import replace
 
-        from ..execution.shield import with_shield
+        from ..execution.wrappers import wrapped
 
-        spec = replace(spec, actor=with_shield(spec.actor, shield, world))
-    if execution is not None or execution_window is not None:
-        from dataclasses import replace
-
-        from ..execution.rolled import with_execution
-
-        spec = replace(spec, actor=with_execution(spec.actor, execution, spec.config, execution_window))
+        actor = wrapped(
+            spec.actor, spec.config, world, shield=shield, execution=execution, window=execution_window
+        )
+        spec = replace(spec, actor=actor)
     actor, lay, cfg = spec.actor, spec.layout, spec.config
     results = play(spec, episodes)
     spent = actor.makespan(0).summary() if execution is not None else None  # the last episode's plans
