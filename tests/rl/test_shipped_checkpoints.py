@@ -63,8 +63,10 @@ def test_generalists_finish_their_tasks_on_a_fixed_seed(capsys, path, n_agvs, le
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("layout", "n_agvs"), [("paper", 5), ("family:heldout:7", 40)])
-def test_fleet_checkpoint_delivers_on_layouts_and_fleets_it_never_trained_on(capsys, layout, n_agvs):
+# Lifelong, 60 steps, episode 0 of seed 12345: the shipped fleet checkpoint delivers 6 tasks with
+# 5 AGVs on paper and 31 with 40 AGVs on family:heldout:7; random masked moves deliver 0 on both.
+@pytest.mark.parametrize(("layout", "n_agvs", "least"), [("paper", 5, 4), ("family:heldout:7", 40, 20)])
+def test_fleet_checkpoint_delivers_on_layouts_and_fleets_it_never_trained_on(capsys, layout, n_agvs, least):
     # one local-observation checkpoint for any layout and fleet: lifelong, 60 steps, one episode
     assert FLEET.stat().st_size < 5_000_000
     argv = ["evaluate", "--checkpoint", str(FLEET), "--layout", layout, "--n-agvs", str(n_agvs)]
@@ -72,7 +74,7 @@ def test_fleet_checkpoint_delivers_on_layouts_and_fleets_it_never_trained_on(cap
     assert main(argv) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["n_agvs"] == n_agvs
-    assert out["runs"]["greedy"][0]["tasks_done"] > 0
+    assert out["runs"]["greedy"][0]["tasks_done"] >= least
     assert out["runs"]["greedy"][0]["obstacle_hits"] == 0
 
 
