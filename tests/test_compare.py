@@ -60,7 +60,9 @@ def test_a_fleet_free_checkpoint_runs_in_every_case_and_the_sweep_greedy_and_shi
     flags = ["--n-agvs", "2", "3", "--policy", "pibt", "--checkpoint", str(fleet), "--out", str(out)]
     sweep = ["--sweep-layout", "small", "--sweep-n-agvs", "2", "--sweep-steps", "10", "--quiet"]
     assert main([*QUICK, *flags, *sweep]) == 0
-    cases = {(r["n_agvs"], r["actor"]) for r in csv.DictReader((out / "results.csv").open())}
+    results = list(csv.DictReader((out / "results.csv").open()))
+    cases = {(r["n_agvs"], r["actor"]) for r in results}
+    assert all(float(r["conflicts"]) == 0 for r in results if r["actor"].endswith("+ shield"))  # shielded
     rows = {"pibt", "fleet-local-lstm (lstm)", "fleet-local-lstm (lstm) + shield"}
     assert cases == {(n, actor) for n in ("2", "3") for actor in rows}
     swept = {r["actor"] for r in csv.DictReader((out / "sweep.csv").open())}
