@@ -216,6 +216,11 @@ class FleetView:
         others' entries are ignored, so an actor that keeps per-AGV history updates only these)."""
         return read_only(self._world.ready)
 
+    def env_state(self, env: int) -> dict[str, np.ndarray]:
+        """Copies of env ``env``'s task life cycle (``GridCore.env_state``), e.g. for an actor that
+        rolls itself forward in a model of the world; copies, so the world cannot be changed."""
+        return self._world.env_state(env)
+
     def distances(self, env: int, slot: np.ndarray, cell: np.ndarray) -> np.ndarray:
         """Path distances ``path_dist[slot, cell]`` as env ``env`` routes now (around failed AGVs).
 

@@ -60,21 +60,6 @@ STALE = 4
 
 _WAIT = int(Move.WAIT)
 
-_SNAPSHOT = (
-    "target",
-    "target_io",
-    "phase",
-    "failed",
-    "done",
-    "frozen",
-    "yielding",
-    "io_wait",
-    "last_io",
-    "last_dir",
-    "io_open",
-)
-"""Per-env state of the world copied into the model (besides cells, the clock and the task record)."""
-
 
 class _EnvState:
     """One env: its actor copy and model, the plan being carried out and those before it."""
@@ -162,12 +147,12 @@ class RolledADG:
         if len(set(start.tolist())) < len(start):
             return None
         model = state.model
-        _load(model, view, e, start)
+        model.t[0] = view.t[e]
+        model.load_env_state(view.env_state(e), start)
         paths = [[int(c)] for c in start]
         for i in np.flatnonzero(moving).tolist():
             paths[i][0] = int(self._from[e, i])  # it holds the cell it leaves until its move ends
-        snapshot = [getattr(model, name).copy() for name in _SNAPSHOT]
-        task = {k: v.copy() for k, v in model.task.items()}
+        snapshot = model.env_state(0)  # legs do not advance in the model
         mview = FleetView(model)
         for step in range(self.window):
             obs, mask = model.observe()
@@ -177,12 +162,7 @@ class RolledADG:
             before = model.pos[0].copy()
             model.step(actions)
             after = _without_rotations(before, model.pos[0].copy())
-            _place(model, after)
-            for name, saved in zip(_SNAPSHOT, snapshot, strict=True):
-                getattr(model, name)[...] = saved
-            for k, saved in task.items():
-                model.task[k][...] = saved
-            model.ended[:] = False
+            model.load_env_state(snapshot, after)
             for i, c in enumerate(after.tolist()):
                 paths[i].append(c)
         try:
@@ -213,27 +193,6 @@ def _lockstep(actor):
     if isinstance(actor, PreferenceActor):
         return CollisionShield(actor, follow=True)
     return actor
-
-
-def _load(model: GridCore, view: FleetView, e: int, cells: np.ndarray) -> None:
-    """Env ``e``'s state into the one-env ``model``, its AGVs standing in ``cells``."""
-    world = view._world
-    for name in _SNAPSHOT:
-        getattr(model, name)[0] = getattr(world, name)[e]
-    for k, v in model.task.items():
-        v[0] = world.task[k][e]
-    model.t[0] = world.t[e]
-    model.ended[:] = False
-    model._closed_io = not model.io_open.all()
-    model._io_waiting = bool(model.io_wait.any())
-    _place(model, cells)
-
-
-def _place(model: GridCore, cells: np.ndarray) -> None:
-    """Put the model's AGVs in ``cells`` (distinct), occupancy included."""
-    model.occupant[:] = -1
-    model.pos[0] = cells
-    model.occupant[cells] = np.arange(len(cells))
 
 
 def _without_rotations(before: np.ndarray, after: np.ndarray) -> np.ndarray:

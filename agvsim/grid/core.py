@@ -71,6 +71,23 @@ class EventError(ValueError):
     the event, the env and the bad value."""
 
 
+ENV_STATE = (
+    "target",
+    "target_io",
+    "phase",
+    "failed",
+    "done",
+    "frozen",
+    "yielding",
+    "io_wait",
+    "last_io",
+    "last_dir",
+    "io_open",
+)
+"""Per-env state of the task life cycle besides cells, the clock and the task record
+(:meth:`GridCore.env_state`)."""
+
+
 class GridCore(TaskLifecycle, YieldRule):
     """Batched grid world. See the module docstring for the rules; a :class:`~agvsim.worlds.World`."""
 
@@ -363,6 +380,29 @@ class GridCore(TaskLifecycle, YieldRule):
     def observe(self) -> tuple[np.ndarray, np.ndarray]:
         """Observations and masks of the current state (fresh arrays)."""
         return self._observe()
+
+    def env_state(self, env: int) -> dict[str, np.ndarray]:
+        """Copies of env ``env``'s task life cycle (:data:`ENV_STATE` and the task record, as
+        ``task.<field>``): what :meth:`load_env_state` puts into a one-env world, e.g. to roll
+        an actor forward from this state without touching this world."""
+        state = {name: getattr(self, name)[env].copy() for name in ENV_STATE}
+        state |= {f"task.{k}": v[env].copy() for k, v in self.task.items()}
+        return state
+
+    def load_env_state(self, state: dict[str, np.ndarray], cells: np.ndarray) -> None:
+        """This one-env world takes ``state`` (from :meth:`env_state` of any world of the same
+        layout and fleet) with its AGVs standing in ``cells`` (distinct); its clock stays."""
+        for name, value in state.items():
+            if name.startswith("task."):
+                self.task[name[5:]][0] = value
+            else:
+                getattr(self, name)[0] = value
+        self.ended[:] = False
+        self._closed_io = not self.io_open.all()
+        self._io_waiting = bool(self.io_wait.any())
+        self.occupant[:] = -1
+        self.pos[0] = cells
+        self.occupant[cells] = np.arange(len(cells))
 
     def _advance_clock(self) -> None:
         """One step has passed (worlds with their own clock count steps of simulated time)."""
