@@ -40,7 +40,7 @@ from .episode import Hook, run_episodes
 from .grid import GridConfig
 from .grid.lifecycle import LEG1
 from .layout import Layout, resolve_layout
-from .metrics import METRICS, Metric, nan_mean
+from .metrics import METRICS, Metric, nan_mean, throughput
 from .planners import lower_bound
 from .planners.solvers import fits
 from .plots import pyplot, save_png
@@ -58,7 +58,6 @@ COMPARE_METRICS: dict[str, Metric] = {
         Metric("sum_of_costs", "sum of costs (steps)", ".1f", "delivery steps summed over AGVs"),
         Metric("lower_bound", "lower bound (steps)", ".1f", "sum of single-agent shortest paths"),
         Metric("soc_ratio", "cost / lower bound", ".2f", "delivered tasks: delivery steps over their bounds"),
-        Metric("throughput", "throughput (tasks/1000 steps)", ".1f", "lifelong deliveries per 1000 steps"),
         Metric("longest_gap", "longest gap (steps)", ".0f", "lifelong: most steps without a delivery"),
         Metric("deadlock", "deadlock", ".0f", "1 when the longest gap reached the deadlock window"),
         Metric("plan_ms", "planning ms/step", ".2f", "wall-clock ms of the actor per fleet step"),
@@ -211,7 +210,7 @@ def measure_lifelong(
     m = run_episodes(world, timed, 1, seed=seed, hooks=[record]).metrics[0]
     gap = int(record.gap[0])
     return {
-        "throughput": 1000.0 * m["tasks_done"] / max(m["steps"], 1),
+        "throughput": throughput(m),
         "longest_gap": float(gap),
         "deadlock": float(gap >= deadlock_window),
         "lifelong_plan_ms": timed.ms_per_step,

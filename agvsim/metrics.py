@@ -129,6 +129,7 @@ METRICS: dict[str, Metric] = {
         Metric("duty_steps", "steps on duty", ".0f", doc="AGV-steps with a task or parking"),
         Metric("steps", "steps", ".0f", doc="steps the episode ran"),
         Metric("success", "success", ".2f", doc="1 when every task of the episode was delivered"),
+        Metric("throughput", "throughput (tasks/1000 steps)", ".1f", "lifelong deliveries per 1000 steps"),
         Metric("distance_driven", "distance driven (m)", ".2f", doc="physics: odometry, fleet total"),
         Metric("sim_time", "simulated time (s)", ".2f", doc="physics: simulated seconds"),
         Metric("energy", "energy (J)", ".0f", doc="physics: wheel torque times speed, integrated"),
@@ -171,6 +172,17 @@ ROUTE_METRICS = (
     "success",
 )
 """What ``agvsim evaluate`` and the experiment report compare."""
+LIFELONG_ROUTE_METRICS = tuple("throughput" if name == "success" else name for name in ROUTE_METRICS)
+"""``ROUTE_METRICS`` in lifelong mode, where no episode succeeds (``success`` is NaN): deliveries per
+1000 steps take its place."""
+
+
+def throughput(episode: dict[str, float]) -> float:
+    """Deliveries per 1000 steps of one episode's metrics (its ``tasks_done`` and ``steps``): what a
+    lifelong run is judged by, the same figure in ``agvsim evaluate`` and ``agvsim compare``."""
+    return 1000.0 * episode["tasks_done"] / max(episode["steps"], 1)
+
+
 ROLLOUT_METRICS = (
     *REWARD_METRICS,
     *(name for name in COUNTERS if name != "duty_steps"),

@@ -124,7 +124,7 @@ def evaluate(
         execution_window: Steps rolled out per plan with --execution adg (default 8; >= 1).
         json: Print the means per mode and every episode's metrics as JSON instead of a table.
     """
-    from ..metrics import ROUTE_METRICS, format_metric
+    from ..metrics import LIFELONG_ROUTE_METRICS, ROUTE_METRICS, format_metric, throughput
     from ..rl.evaluate import evaluate_actor, evaluate_policy, summarise_runs
     from ..runspec import resolve_run
 
@@ -167,7 +167,13 @@ def evaluate(
         about = {"policy": name, "layout": lay.name, "n_agvs": grid.n_agvs}
         about |= {"execution": execution} if execution is not None else {}
         title = f"{name}: {grid.n_agvs} AGVs, layout {lay.name}"
-    means = {mode: summarise_runs(results) for mode, results in runs.items()}
+    names = ROUTE_METRICS
+    if grid.lifelong:  # no lifelong episode succeeds (success is nan): judge deliveries per 1000 steps
+        names = LIFELONG_ROUTE_METRICS
+        for results in runs.values():
+            for episode in results:
+                episode["throughput"] = throughput(episode)
+    means = {mode: summarise_runs(results, names) for mode, results in runs.items()}
     if save_trace is not None:  # the run spec's actor: a checkpoint's acts greedily
         about["trace"] = str(_save_episode_trace(save_trace, actor, lay, grid, seed, task_seed, world))
     if json:
@@ -184,7 +190,7 @@ def evaluate(
         )
         return
     title += f", {episodes} episodes, seed {seed}{', fixed task set' if fixed else ''}, {world} world"
-    rows = [(label(key), *(format_metric(key, m[key]) for m in means.values())) for key in ROUTE_METRICS]
+    rows = [(label(key), *(format_metric(key, m[key]) for m in means.values())) for key in names]
     console.print(table(title, ("metric", *means), rows))
     if save_trace is not None:
         print(f"trace of episode 0 ({actor.name}) saved to {save_trace}")
