@@ -19,7 +19,9 @@ from ..render.egl import RenderUnavailable
 from ..tasks import TaskError
 from .args import HelpShown, UsageError, check_seed, parse
 from .learning import bench_train, evaluate, experiment_paper, train
+from .lorr import lorr_run
 from .planning import bench_plan, best, compare, plan
+from .results import results
 from .signals import Terminated, terminate_as_interrupt
 from .validation import validate
 from .video import bench_render, render
@@ -36,6 +38,8 @@ COMMANDS: dict[str, dict[str, Callable] | Callable] = {
     "best": best,
     "compare": compare,
     "validate": validate,
+    "results": results,
+    "lorr": {"run": lorr_run},
     "bench": {
         "grid": bench_grid,
         "train": bench_train,

@@ -33,6 +33,9 @@ SAVE_SUFFIXES = (".toml", ".json")
 _ASCII_KEYS = ("name", "rows", "h_flow", "v_flow")
 _MOVINGAI_PASSABLE = frozenset(".GS")  # MovingAI 'S' is swamp: passable, unlike our shelf 'S'
 _MOVINGAI_OBSTACLE = frozenset("@OTW")
+#: League of Robot Runners map characters that are work stations, as I/O cells: emitters take
+#: deliveries (output points), service points hand out pick-ups (input points).
+LORR_POINTS = {"E": "O", "S": "I"}
 
 
 def layout_sha256(layout: Layout) -> str:
@@ -136,6 +139,8 @@ def load_layout(path: str | os.PathLike) -> Layout:
             raise LayoutError(f"{path}: invalid JSON: {err}") from None
         except RecursionError:
             raise LayoutError(f"{path}: invalid JSON: nested too deeply") from None
+    if isinstance(data, dict) and "mapFile" in data:  # a League of Robot Runners problem: its map
+        return _lorr_map(path, data["mapFile"])
     return layout_from_dict(data, source=str(path))
 
 
@@ -155,15 +160,22 @@ def save_layout(layout: Layout, path: str | os.PathLike) -> Path:
     return write_text_atomic(path, text)
 
 
-def load_movingai(path: str | os.PathLike, name: str | None = None) -> Layout:
+def load_movingai(
+    path: str | os.PathLike, name: str | None = None, points: dict[str, str] | None = None
+) -> Layout:
     """Read a MovingAI benchmark ``.map`` as a warehouse, so planners can run on standard maps.
 
     Obstacles that touch a passable cell become shelves (they can be picked from), the rest
     walls; an open output point goes on the passable cell nearest each map corner (Manhattan,
     ties row-major; corners sharing a cell get one point). ``name`` defaults to the file stem.
+    ``points`` maps further passable characters to I/O cells (``"O"`` or ``"I"``), for maps that
+    mark their own work stations (League of Robot Runners ``E``/``S``); when the map has any, they
+    replace the corner points.
     """
     path = Path(path)
     lines = _read_text(path).splitlines()
+    points = points or {}
+    passable_chars = _MOVINGAI_PASSABLE | frozenset(points)
     header = [("type", "type <name>"), ("height", "height <int>"), ("width", "width <int>")]
     values: dict[str, int] = {}
     for i, (key, expected) in enumerate(header):
@@ -192,18 +204,20 @@ def load_movingai(path: str | os.PathLike, name: str | None = None) -> Layout:
         if len(line) != width:
             raise LayoutError(f"{path} line {r + 5}: expected {width} characters (width), got {len(line)}")
         for c, ch in enumerate(line):
-            if ch not in _MOVINGAI_PASSABLE and ch not in _MOVINGAI_OBSTACLE:
+            if ch not in passable_chars and ch not in _MOVINGAI_OBSTACLE:
                 raise LayoutError(
                     f"{path} line {r + 5} column {c + 1}: unknown MovingAI character {ch!r} "
-                    "(passable: . G S; obstacles: @ O T W)"
+                    f"(passable: {' '.join(sorted(passable_chars))}; obstacles: @ O T W)"
                 )
     chars = np.array([list(line) for line in body])
-    passable = np.isin(chars, list(_MOVINGAI_PASSABLE))
+    passable = np.isin(chars, list(passable_chars))
     padded = np.pad(passable, 1)
     touches = padded[:-2, 1:-1] | padded[2:, 1:-1] | padded[1:-1, :-2] | padded[1:-1, 2:]
     grid = np.where(passable, ".", np.where(touches, "S", "#"))
+    for ch, point in points.items():
+        grid[chars == ch] = point
     free = np.flatnonzero(passable)
-    if len(free):
+    if len(free) and not np.isin(chars, list(points)).any():
         fr, fc = np.divmod(free, width)
         for cr, cc in ((0, 0), (0, width - 1), (height - 1, 0), (height - 1, width - 1)):
             best = free[np.argmin(np.abs(fr - cr) + np.abs(fc - cc))]  # argmin: first = row-major
@@ -237,6 +251,16 @@ def resolve_layout(layout: Layout | str | os.PathLike) -> Layout:
 
 
 # ---------------------------------------------------------------------- internals
+def _lorr_map(problem: Path, map_file) -> Layout:
+    """The layout of a LoRR problem's ``mapFile`` (relative to the problem), errors naming both."""
+    if not isinstance(map_file, str) or not map_file:
+        raise LayoutError(f"{problem}: field 'mapFile': expected a file name, got {show(map_file)}")
+    try:
+        return load_movingai(problem.parent / map_file, points=LORR_POINTS)
+    except LayoutError as err:
+        raise LayoutError(f"{problem}: field 'mapFile': {err}") from None
+
+
 def _read_text(path: Path) -> str:
     try:
         return path.read_text(encoding="utf-8")
