@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install demo test lint bench clean
+.PHONY: install demo test lint bench results clean
 
 $(STAMP): pyproject.toml requirements.lock
 	test -d $(VENV) || $(PYTHON) -m venv $(VENV)
@@ -31,6 +31,10 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/agvsim bench grid
+
+# Every headline figure and table the docs quote, rerun from fixed seeds into renders/ (about an hour).
+results: $(STAMP)
+	$(BIN)/agvsim results
 
 clean:
 	rm -rf $(VENV) build *.egg-info

@@ -16,51 +16,10 @@ Each prints one Markdown table and writes it as JSON beside ``--out`` (if given)
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import time
 
-from agvsim.actors import make_actor
-from agvsim.execution.shield import with_shield
-from agvsim.layout.family import resolve_layout
-from agvsim.metrics import nan_mean
-from agvsim.reward import RewardConfig
-from agvsim.rl.evaluate import evaluate_actor, evaluate_policy
-from agvsim.runspec import resolve_run
-
-SEED = 777
-"""Seed of the held-out task sets, fixed before any figure was looked at."""
-HELDOUT = "family:heldout:7"
-"""The held-out family's warehouse (34 x 42 cells), fixed before looking."""
-ACTORS = ("learned", "learned+shield", "pibt", "shortest-path")
-
-
-def _runs(checkpoint: str, actor: str, layout: str, n_agvs: int, steps: int, lifelong: bool, episodes: int):
-    """Greedy metrics of ``episodes`` episodes of one actor on one case."""
-    spec = resolve_run(checkpoint=checkpoint, layout=layout, n_agvs=n_agvs, max_steps=steps)
-    # every actor is scored with the paper's reward (sign of straight-line progress), whatever shaping trained it
-    grid = dataclasses.replace(spec.config, lifelong=lifelong, progress="euclidean", reward=RewardConfig())
-    lay = resolve_layout(layout)
-    if actor.startswith("learned"):
-        cfg = dataclasses.replace(spec.actor.cfg, grid=grid)
-        wrap = (lambda act: with_shield(act, "pibt", "grid")) if actor.endswith("shield") else None
-        runs = evaluate_policy(cfg, spec.actor.net, episodes, SEED, layout=lay, modes=("greedy",), wrap=wrap)
-        return runs["greedy"]
-    return evaluate_actor(make_actor(actor, lay, grid), lay, grid, episodes, SEED)
-
-
-def _row(runs, n_agvs: int, steps: int) -> dict[str, float]:
-    def mean(key):
-        return float(nan_mean([run[key] for run in runs]))
-
-    refused = mean("conflicts") + mean("obstacle_hits")
-    return {
-        "tasks": mean("tasks_done"),
-        "tasks_per_1000": mean("tasks_done") * 1000 / steps,
-        "reward": mean("reward"),
-        "success": mean("success"),
-        "refused_per_agv_step": refused / (n_agvs * steps),
-    }
+from agvsim.results import ACTORS, HELDOUT, SEED, greedy_runs, summary_row
 
 
 def main() -> None:
@@ -90,7 +49,8 @@ def main() -> None:
     for layout, n, steps, lifelong in cases:
         for actor in args.actors:
             start = time.perf_counter()
-            row = _row(_runs(args.checkpoint, actor, layout, n, steps, lifelong, episodes), n, steps)
+            runs = greedy_runs(args.checkpoint, actor, episodes, SEED, layout, n, steps, lifelong)
+            row = summary_row(runs, n, steps)
             row |= {"layout": layout, "n_agvs": n, "actor": actor, "steps": steps, "episodes": episodes}
             row["wall_s"] = time.perf_counter() - start
             table.append(row)

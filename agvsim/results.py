@@ -1,0 +1,565 @@
+"""``agvsim results``: every headline figure and table the README and docs quote, rerun from fixed seeds.
+
+The docs include the files this writes (``--8<-- "renders/results/learned.md"``) instead of copying
+numbers, so a figure in the docs is always one command away from being measured again. Five parts,
+each runnable alone (``--only PART``), each writing under the output folder (``renders/``):
+
+- ``learned`` (``results/learned.md``): every shipped checkpoint of ``assets/checkpoints/`` against
+  PIBT and shortest-path on the same seeded episodes, greedy, with and without the PIBT collision
+  shield; a paper-observation one on its own warehouse and fleet, a local-observation (fleet-scale)
+  one on held-out task sets and warehouses (README "Fleet-scale policy", ``training/fleet_heldout.py``);
+- ``planners`` (``results/planners.md``): every one-shot solver of the registry on seeded instances
+  (50 AGVs on the paper warehouse, 200 and 400 agents on the 63 x 161 MovingAI-style warehouse):
+  solved, sum of costs over the lower bound, seconds to the plan;
+- ``validation`` (``results/validation.md`` and ``validate/NAME/``): the shipped generalists and
+  shortest-path up the fidelity ladder, with and without back-off 4 (``agvsim validate``);
+- ``training`` (``results/training.md``): the 60 runs of ``agvsim experiment paper``, reformatted
+  from their committed per-run table ``paper/results.csv`` (about 50 minutes to retrain on 2 cores,
+  so that file is this part's input, not something it recomputes);
+- ``compare`` (``compare/``): ``agvsim compare`` with every shipped checkpoint.
+
+Seeds are constants of this module, fixed before the figures were looked at. Wall-clock columns
+(:data:`TIMING_LABELS`) depend on the machine; everything else is the same bit for bit on a rerun,
+except the rows of anytime solvers (:data:`ANYTIME`), which improve until their time limit. ``quick``
+runs every part small, in seconds, to test the command; its files say so in their first line.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from .atomic import write_text_atomic
+from .compare import CompareConfig, compare_metric, run_compare, write_compare
+from .metrics import nan_mean
+
+PARTS = ("learned", "planners", "validation", "training", "compare")
+CHECKPOINTS = Path("assets/checkpoints")
+"""The shipped checkpoints: every ``*.pt`` file here is measured (``learned``, ``compare``)."""
+EVAL_SEED = 12345
+"""Seed of the task sets a paper-observation checkpoint is measured on (README "Collision shield")."""
+EVAL_EPISODES = 20
+SEED = 777
+"""Seed of the fleet-scale policy's held-out task sets, fixed before any figure was looked at
+(training and ``--keep best`` use other seeds)."""
+HELDOUT = "family:heldout:7"
+"""The held-out family's warehouse (34 x 42 cells), never trained on, fixed before looking."""
+ACTORS = ("learned", "learned+shield", "pibt", "shortest-path")
+"""The rows of each learned case: the checkpoint greedy, behind ``--shield pibt``, and two baselines."""
+ANYTIME = ("lns",)
+"""Solvers that keep improving until their time limit: their rows depend on the machine's speed,
+so the quick run leaves them out."""
+PLANNER_SECONDS = "seconds to the plan, mean (wall)"
+TIMING_LABELS = (
+    PLANNER_SECONDS,
+    compare_metric("plan_ms").label,
+    compare_metric("lifelong_plan_ms").label,
+)
+"""Column headers whose values are wall-clock times (the rest of every table is deterministic)."""
+
+Log = Callable[[str], None]
+
+
+def caption(part: str, quick: bool, about: str) -> str:
+    """The first line of a part's file: the exact command that regenerates it, and what it measured."""
+    command = f"agvsim results --only {part}" + (" --quick" if quick else "")
+    quick_note = " **Quick run: reduced settings, not the headline figures.**" if quick else ""
+    return f"*Regenerate with `{command}`: {about}*{quick_note}\n"
+
+
+def markdown_table(head: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+    """A plain Markdown table (no padding, so that files diff cleanly)."""
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    lines += ["| " + " | ".join(row) + " |" for row in rows]
+    return "\n".join(lines) + "\n"
+
+
+def _num(value: float, fmt: str) -> str:
+    return "—" if value is None or (isinstance(value, float) and math.isnan(value)) else format(value, fmt)
+
+
+# ---------------------------------------------------------------------- learned routing
+def greedy_runs(
+    checkpoint: str | Path,
+    actor: str,
+    episodes: int,
+    seed: int,
+    layout: str | None = None,
+    n_agvs: int | None = None,
+    steps: int | None = None,
+    lifelong: bool | None = None,
+) -> list[dict[str, float]]:
+    """Greedy metrics of ``episodes`` episodes of one of :data:`ACTORS` on a checkpoint's case.
+
+    The case is the checkpoint's own layout, fleet, episode length and mode, each moved where given
+    (only a local-observation checkpoint moves). Every actor is scored with the paper's reward (the
+    sign of straight-line progress) whatever shaping trained the checkpoint, so rows compare.
+    """
+    from .actors import make_actor
+    from .execution.wrappers import wrapped
+    from .reward import RewardConfig
+    from .rl.evaluate import evaluate_actor, evaluate_policy
+    from .runspec import resolve_run
+
+    moved = {"layout": layout, "n_agvs": n_agvs, "max_steps": steps}
+    spec = resolve_run(checkpoint=checkpoint, **{k: v for k, v in moved.items() if v is not None})
+    mode = {} if lifelong is None else {"lifelong": lifelong}
+    grid = replace(spec.config, progress="euclidean", reward=RewardConfig(), **mode)
+    if actor.startswith("learned"):
+        cfg = replace(spec.actor.cfg, grid=grid)
+        shield = "pibt" if actor.endswith("shield") else None
+        wrap = (lambda act: wrapped(act, grid, "grid", shield=shield)) if shield else None
+        runs = evaluate_policy(
+            cfg, spec.actor.net, episodes, seed, layout=spec.layout, modes=("greedy",), wrap=wrap
+        )
+        return runs["greedy"]
+    return evaluate_actor(make_actor(actor, spec.layout, grid), spec.layout, grid, episodes, seed)
+
+
+def summary_row(runs: Sequence[dict[str, float]], n_agvs: int, steps: int) -> dict[str, float]:
+    """Means over episodes: tasks, tasks per 1000 steps, sum of rewards, success, refused moves
+    (conflicts and obstacle hits) per AGV-step."""
+
+    def mean(key):
+        return float(nan_mean([run[key] for run in runs]))
+
+    refused = mean("conflicts") + mean("obstacle_hits")
+    return {
+        "tasks": mean("tasks_done"),
+        "tasks_per_1000": mean("tasks_done") * 1000 / steps,
+        "reward": mean("reward"),
+        "success": mean("success"),
+        "refused_per_agv_step": refused / (n_agvs * steps),
+    }
+
+
+def shipped_checkpoints(folder: Path = CHECKPOINTS) -> list[Path]:
+    """Every shipped checkpoint, by name."""
+    return sorted(Path(folder).glob("*.pt"))
+
+
+def _case_rows(checkpoint: Path, episodes: int, seed: int, log: Log, **case) -> list[dict]:
+    from .runspec import resolve_run
+
+    spec = resolve_run(checkpoint=checkpoint, **{k: v for k, v in case.items() if k != "lifelong"})
+    config = replace(spec.config, **({"lifelong": case["lifelong"]} if "lifelong" in case else {}))
+    rows = []
+    for actor in ACTORS:
+        begin = time.perf_counter()
+        steps = case.get("max_steps", config.max_steps)
+        runs = greedy_runs(
+            checkpoint, actor, episodes, seed, case.get("layout"), case.get("n_agvs"), case.get("max_steps"),
+            case.get("lifelong"),
+        )  # fmt: skip
+        row = summary_row(runs, config.n_agvs, steps)
+        rows.append(row | {"actor": actor, "layout": spec.layout.name, "n_agvs": config.n_agvs})
+        rows[-1] |= {"steps": steps, "lifelong": config.lifelong}
+        log(f"learned {checkpoint.stem} {spec.layout.name} {config.n_agvs} AGVs {actor}: "
+            f"{time.perf_counter() - begin:.1f} s")  # fmt: skip
+    return rows
+
+
+def _row_cells(row: dict, per_1000: bool = True) -> list[str]:
+    cells = [_num(row["tasks"], ".2f")]
+    cells += [_num(row["tasks_per_1000"], ".0f") if row["lifelong"] else "—"] if per_1000 else []
+    return cells + [
+        _num(row["reward"], ".0f"),
+        _num(row["success"], ".2f"),
+        _num(row["refused_per_agv_step"], ".4f"),
+    ]
+
+
+ROW_HEAD = ("tasks done", "sum of rewards", "success", "refused moves per AGV-step")
+LIFELONG = "tasks per 1000 steps (lifelong)"
+
+
+def learned_markdown(quick: bool, log: Log, folder: Path = CHECKPOINTS) -> str:
+    """``learned.md``: each shipped checkpoint beside PIBT and shortest-path (see the module docstring)."""
+    from .runspec import resolve_run
+
+    episodes, held_episodes, paper_episodes = (2, 1, 2) if quick else (EVAL_EPISODES, 2, 100)
+    lifelong_cases = (("warehouse-10x10", 10),) if quick else tuple(
+        (lay, n) for lay in ("warehouse-10x10", HELDOUT) for n in (10, 50, 100, 200)
+    )  # fmt: skip
+    lifelong_steps = 50 if quick else 500
+    paper_fleets = (5,) if quick else (5, 10)
+    own, fleet = [], []
+    for path in shipped_checkpoints(folder):
+        (fleet if resolve_run(checkpoint=path).config.obs == "local" else own).append(path)
+    parts = [
+        caption(
+            "learned",
+            quick,
+            "greedy policies on seeded task sets, every actor scored with the paper's reward; refused moves "
+            "are conflicts and obstacle hits.",
+        )
+    ]
+    rows = []
+    for path in own:
+        for row in _case_rows(path, episodes, EVAL_SEED, log):
+            mode = f"lifelong, {row['steps']} steps" if row["lifelong"] else f"episode, {row['steps']} steps"
+            rows.append([f"`{path.stem}`", f"{row['layout']}, {row['n_agvs']} AGVs, {mode}", row["actor"]])
+            rows[-1] += _row_cells(row)
+    if rows:
+        parts.append(
+            f"**The shipped paper-observation checkpoints on their own warehouse and fleet** "
+            f"({_plural(episodes, 'episode')} of seed {EVAL_SEED}; `agvsim evaluate --checkpoint F --episodes {episodes} --seed "
+            f"{EVAL_SEED} [--shield pibt]`, greedy column):\n"
+        )
+        parts.append(
+            markdown_table(("checkpoint", "case", "actor", ROW_HEAD[0], LIFELONG, *ROW_HEAD[1:]), rows)
+        )
+    for path in fleet:
+        table = {}
+        for lay, n in lifelong_cases:
+            case = {"layout": lay, "n_agvs": n, "max_steps": lifelong_steps, "lifelong": True}
+            table[(lay, n)] = {r["actor"]: r for r in _case_rows(path, held_episodes, SEED, log, **case)}
+        head = ("layout", "AGVs", "learned", "learned + shield", "PIBT", "shortest-path", "shielded / PIBT")
+        head += ("unshielded / PIBT", "refused per AGV-step: learned, shortest-path")
+        body = []
+        for (lay, n), by in table.items():
+            pibt = by["pibt"]["tasks_per_1000"]
+            body.append(
+                [f"`{lay}`", str(n)]
+                + [_num(by[a]["tasks_per_1000"], ".0f") for a in ACTORS]
+                + [
+                    _pct(by["learned+shield"]["tasks_per_1000"] / pibt),
+                    _pct(by["learned"]["tasks_per_1000"] / pibt),
+                ]
+                + [
+                    f"{by['learned']['refused_per_agv_step']:.3f}, {by['shortest-path']['refused_per_agv_step']:.3f}"
+                ]
+            )
+        parts.append(
+            f"**`{path.stem}`, lifelong, held out** ({_plural(held_episodes, 'episode')} of {lifelong_steps} steps per "
+            f"case, seed {SEED}; throughput in tasks per 1000 steps):\n"
+        )
+        parts.append(markdown_table(head, body))
+        body = []
+        for n in paper_fleets:
+            case = {"layout": "paper", "n_agvs": n, "max_steps": 50, "lifelong": False}
+            for row in _case_rows(path, paper_episodes, SEED, log, **case):
+                body.append([str(n), row["actor"], *_row_cells(row, per_1000=False)])
+        parts.append(
+            f"**`{path.stem}`, episode mode on `paper`** ({paper_episodes} held-out task sets of seed {SEED}, "
+            "50 steps, one task per AGV):\n"
+        )
+        parts.append(markdown_table(("AGVs", "actor", *ROW_HEAD), body))
+    return "\n".join(parts)
+
+
+def _plural(n: int, word: str) -> str:
+    return f"{n} {word}" + ("" if n == 1 else "s")
+
+
+def _pct(x: float) -> str:
+    return "—" if not np.isfinite(x) else f"{100 * x:.0f} %"
+
+
+# ---------------------------------------------------------------------- planners
+@dataclass(frozen=True)
+class PlanCase:
+    """Seeded instances of one kind: ``task`` (pick cell, nearest output point, parking cell, as the
+    grid world runs them) or ``random`` (distinct random starts and goals, the MAPF benchmark kind)."""
+
+    layout: str
+    """A preset, or ``mapf`` for the 63 x 161 MovingAI-style warehouse."""
+    n_agents: int
+    kind: str
+    seeds: tuple[int, ...]
+    time_limit: float
+
+    def label(self) -> str:
+        name = "63 x 161 MovingAI-style warehouse" if self.layout == "mapf" else f"`{self.layout}`"
+        kind = "one task each" if self.kind == "task" else "random starts and goals"
+        return f"{name}, {self.n_agents} agents, {kind}"
+
+
+PLAN_CASES = (
+    PlanCase("paper", 10, "task", tuple(range(10)), 5.0),
+    PlanCase("paper", 50, "task", tuple(range(10)), 5.0),
+    PlanCase("paper", 50, "random", tuple(range(10)), 5.0),
+    PlanCase("mapf", 200, "random", (0, 1, 2), 5.0),
+    PlanCase("mapf", 400, "random", (0, 1, 2), 5.0),
+)
+"""The planner table's instances: seeds 0-9 (0-2 at 200 and 400 agents), 5 s each."""
+QUICK_PLAN_CASES = (PlanCase("small", 4, "task", (0, 1), 2.0), PlanCase("paper", 10, "random", (0,), 2.0))
+
+
+def _plan_layout(name: str):
+    from .layout import resolve_layout
+    from .layout.mapf import mapf_warehouse
+
+    return mapf_warehouse() if name == "mapf" else resolve_layout(name)
+
+
+def plan_rows(case: PlanCase, solvers: Sequence[str], log: Log) -> list[list[str]]:
+    """One row per solver: solved (and checked by the independent validator), sum of costs over
+    the lower bound (mean and max over solved instances), seconds to the plan."""
+    from .planners import lower_bound, random_instance, task_instance, validate_plan
+    from .planners.solvers import SOLVERS, fits
+
+    layout = _plan_layout(case.layout)
+    draw = {"task": task_instance, "random": random_instance}[case.kind]
+    instances = [draw(layout, case.n_agents, np.random.default_rng(seed)) for seed in case.seeds]
+    bounds = [lower_bound(layout, starts, goals) for starts, goals in instances]
+    rows = []
+    for name in solvers:
+        if not fits(name, case.n_agents):
+            continue
+        begin = time.perf_counter()
+        ratios, seconds = [], []
+        for seed, (starts, goals), bound in zip(case.seeds, instances, bounds, strict=True):
+            result = SOLVERS[name].solve(layout, starts, goals, time_limit=case.time_limit, seed=seed)
+            if result.solved and validate_plan(layout, starts, result.paths, goals=goals).ok:
+                ratios.append(result.sum_of_costs / bound)
+                seconds.append(result.seconds)
+        solved = f"{len(ratios)}/{len(instances)}"
+        ratio = f"{np.mean(ratios):.2f} ({max(ratios):.2f})" if ratios else "—"
+        rows.append(
+            [case.label(), name, solved, ratio, _num(float(np.mean(seconds)) if seconds else None, ".2f")]
+        )
+        log(f"planners {case.label()} {name}: {time.perf_counter() - begin:.1f} s")
+    return rows
+
+
+def planners_markdown(quick: bool, log: Log) -> str:
+    """``planners.md``: every registered solver on the seeded instances of :data:`PLAN_CASES`."""
+    from .planners.solvers import SOLVERS
+
+    cases = QUICK_PLAN_CASES if quick else PLAN_CASES
+    solvers = [name for name in SOLVERS if not (quick and name in ANYTIME)]
+    rows = [row for case in cases for row in plan_rows(case, solvers, log)]
+    limits = sorted({c.time_limit for c in cases})
+    about = (
+        f"one-shot solvers (`agvsim plan --solver NAME`) on seeded instances, {' or '.join(f'{t:g}' for t in limits)} s "
+        "each; a plan counts as solved when the independent plan checker accepts it. Lower bound: the sum of "
+        "single-agent shortest paths through each goal sequence. "
+        + ", ".join(f"`{a}`" for a in ANYTIME)
+        + " improves until its time limit, so its row depends on the machine's speed; so do the seconds."
+    )
+    head = ("instances", "solver", "solved", "sum of costs / lower bound, mean (max)", PLANNER_SECONDS)
+    return caption("planners", quick, about) + "\n" + markdown_table(head, rows)
+
+
+# ---------------------------------------------------------------------- validation
+@dataclass(frozen=True)
+class Ladder:
+    """One ``agvsim validate`` run of the headline: its report folder name and settings."""
+
+    name: str
+    label: str
+    checkpoint: str | None = None
+    policy: str | None = None
+    n_agvs: int = 5
+    episodes: int = 10
+    backoff: int | None = None
+
+
+LADDERS = (
+    Ladder(
+        "generalist-5agv-lstm", "5-AGV generalist", checkpoint="assets/checkpoints/generalist-5agv-lstm.pt"
+    ),
+    Ladder(
+        "generalist-5agv-lstm-backoff",
+        "+ back-off 4",
+        "assets/checkpoints/generalist-5agv-lstm.pt",
+        backoff=4,
+    ),
+    Ladder(
+        "generalist-10agv-lstm",
+        "10-AGV generalist",
+        "assets/checkpoints/generalist-10agv-lstm.pt",
+        episodes=20,
+    ),
+    Ladder(
+        "generalist-10agv-lstm-backoff",
+        "+ back-off 4",
+        "assets/checkpoints/generalist-10agv-lstm.pt",
+        episodes=20,
+        backoff=4,
+    ),  # fmt: skip
+    Ladder("shortest-path", "shortest-path, 5 AGVs", policy="shortest-path"),
+    Ladder("shortest-path-backoff", "+ back-off 4", policy="shortest-path", backoff=4),
+)
+"""The ladders the validation headline shows, seed 0 (README "Our own policies on the ladder")."""
+QUICK_RUNGS = ("async-grid",)
+
+
+def run_ladders(out: Path, quick: bool, log: Log) -> None:
+    """Play every ladder of :data:`LADDERS` into ``out/NAME/`` (quick: one episode, grid and async grid)."""
+    from .validate import RUNGS, ValidateConfig, run_validation
+
+    for ladder in LADDERS:
+        begin = time.perf_counter()
+        run_validation(
+            ValidateConfig(
+                policy=ladder.policy,
+                checkpoint=ladder.checkpoint,
+                n_agvs=ladder.n_agvs,
+                episodes=1 if quick else ladder.episodes,
+                seed=0,
+                rungs=QUICK_RUNGS if quick else RUNGS,
+                name=ladder.name,
+                out_dir=str(out),
+                workers=1 if quick else 2,
+                video=not quick,
+                backoff=ladder.backoff,
+            )
+        )
+        log(f"validation {ladder.name}: {time.perf_counter() - begin:.1f} s")
+
+
+def validation_markdown(reports: Path, quick: bool) -> str:
+    """``validation.md`` from the ``report.json`` of each ladder under ``reports``: completion,
+    deadlocks and (without back-off) delivery ratio per rung."""
+    head, rows = None, []
+    for ladder in LADDERS:
+        report = json.loads((Path(reports) / ladder.name / "report.json").read_text())
+        rungs = report["rungs"]
+        order = ["grid", *[r for r in _rung_order() if r in rungs and r != "grid"]]
+        head = head or ("actor", "figure", *order)
+        summary = {r: rungs[r]["summary"] for r in order}
+        label = f"**{ladder.label}**" if ladder.backoff is None else ladder.label
+        rows.append([label, "completion (%)", *(_num(summary[r]["completion"], "g") for r in order)])
+        rows.append(["", "deadlocks", *(_num(summary[r]["deadlocks"], ".2f") for r in order)])
+        if ladder.backoff is None:
+            rows.append(["", "delivery ratio", *(_delivery_ratio(summary[r]) for r in order)])
+    played = "1 episode of seed 0, the grid and the asynchronous grid" if quick else (
+        "10 episodes of seed 0 (20 with 10 AGVs), every rung"
+    )  # fmt: skip
+    about = (
+        f"`agvsim validate` of each actor, {played}; reports in `renders/validate/NAME/`. "
+        "Completion in % of the tasks, deadlocks per episode, delivery ratio: delivery time measured in "
+        "physics over the grid world's estimate."
+    )
+    return caption("validation", quick, about) + "\n" + markdown_table(head, rows)
+
+
+def _rung_order() -> tuple[str, ...]:
+    from .validate import ALL_RUNGS
+
+    return ALL_RUNGS
+
+
+def _delivery_ratio(summary: dict) -> str:
+    measured = summary.get("delivery_time_measured", math.nan)
+    return _num(measured / summary["delivery_time"], ".1f")
+
+
+# ---------------------------------------------------------------------- training
+TRAINING_INPUT = Path("paper/results.csv")
+"""The per-run table of ``agvsim experiment paper --workers 2`` (60 runs, about 50 minutes on
+2 cores), under the output folder: the training part reformats it instead of retraining."""
+
+
+def experiment_records(text: str) -> list[dict]:
+    """The rows of an experiment's ``results.csv`` as the run records its report is built from
+    (:func:`agvsim.rl.experiment.results_table`): the CSV's columns, with the last-50-episode mean
+    standing for the episodes' rewards."""
+    from .metrics import ROUTE_METRICS
+
+    records = []
+    for row in csv.DictReader(text.splitlines()):
+        conv = row["converged_episode"]
+        records.append(
+            {
+                "config": {
+                    "grid": {"n_agvs": int(row["n_agvs"])},
+                    "method": row["method"],
+                    "world_seed": int(row["group"]),
+                    "seed": int(row["seed"]),
+                },
+                "summary": {
+                    "episodes": int(row["episodes"]),
+                    "converged_episode": None if conv in ("", "None") else int(conv),
+                    "converged_env_steps": row["converged_env_steps"],
+                    "wall_s": float(row["wall_s"]),
+                    "agent_steps_per_s": float(row["agent_steps_per_s"]),
+                },
+                "rewards": [float(row["final_reward"])],
+                "best": {"score": float(row["best_known"]), "actor": row["best_actor"]},
+                "share_of_best": float(row["share_of_best"]),
+                "target_met": bool(int(row["target_met"])),
+                "greedy": {m: float(row[f"greedy_{m}"]) for m in ROUTE_METRICS if f"greedy_{m}" in row},
+            }
+        )
+    return records
+
+
+def training_markdown(root: Path, quick: bool) -> str:
+    """``training.md``: the experiment's table per fleet and method and the paper's two claims."""
+    from .rl.experiment import results_table, verdict
+
+    source = Path(root) / TRAINING_INPUT
+    records = experiment_records(source.read_text())
+    about = (
+        f"reformats `renders/{TRAINING_INPUT}` (one row per run of `agvsim experiment paper --workers 2`: 5 task groups x "
+        "3 seeds x PPO-LSTM and PPO x 5 and 10 AGVs, 800 episodes; about 50 minutes on 2 cores, so it is "
+        "this part's input and is not retrained). A run meets the target when its greedy final policy reaches "
+        "95 % of its task set's best known score B (90 % with 10 AGVs), delivers at least 95 % of its tasks "
+        "and hits no obstacle."
+    )
+    # the same file with --quick: there is nothing to reduce
+    return caption("training", False, about) + "\n" + results_table(records)[1] + "\n" + verdict(records)
+
+
+# ---------------------------------------------------------------------- compare
+def compare_config(quick: bool, folder: Path = CHECKPOINTS) -> CompareConfig:
+    """The committed comparison: paper, warehouse-10x10 and the held-out warehouse at 5, 10 and 50
+    AGVs with every shipped checkpoint, the defaults otherwise (README "Best known score, comparison")."""
+    checkpoints = tuple(str(p) for p in shipped_checkpoints(folder))
+    if quick:
+        return CompareConfig(
+            layouts=("paper",), fleets=(5,), checkpoints=checkpoints, episodes=1, max_steps=40,
+            lifelong_steps=60, sweep_fleets=(10,), sweep_steps=40,
+        )  # fmt: skip
+    return CompareConfig(
+        layouts=("paper", "warehouse-10x10", HELDOUT), fleets=(5, 10, 50), checkpoints=checkpoints
+    )
+
+
+# ---------------------------------------------------------------------- all of it
+def run_results(
+    parts: Sequence[str], quick: bool, out: Path, log: Log, root: Path = Path("renders")
+) -> list[Path]:
+    """Run ``parts`` (of :data:`PARTS`, in that order) into ``out``; the files written.
+
+    ``root`` holds the inputs that are not recomputed (the training part's ``paper/results.csv``);
+    it is ``out`` itself when that has them.
+    """
+    unknown = [p for p in parts if p not in PARTS]
+    if unknown:
+        raise ValueError(f"--only: unknown part {unknown[0]!r}: expected some of {', '.join(PARTS)}")
+    out = Path(out)
+    tables = out / "results"
+    written: list[Path] = []
+    source = out if (out / TRAINING_INPUT).is_file() else Path(root)
+    if "training" in parts and not (source / TRAINING_INPUT).is_file():
+        raise ValueError(f"{source / TRAINING_INPUT}: the training part's input not found")
+    for part in (p for p in PARTS if p in parts):
+        begin = time.perf_counter()
+        if part == "learned":
+            written.append(write_text_atomic(tables / "learned.md", learned_markdown(quick, log)))
+        elif part == "planners":
+            written.append(write_text_atomic(tables / "planners.md", planners_markdown(quick, log)))
+        elif part == "validation":
+            run_ladders(out / "validate", quick, log)
+            written.append(
+                write_text_atomic(tables / "validation.md", validation_markdown(out / "validate", quick))
+            )
+        elif part == "training":
+            written.append(write_text_atomic(tables / "training.md", training_markdown(source, quick)))
+        else:
+            cfg = compare_config(quick)
+            cases, sweep = run_compare(cfg, log=log)
+            written += write_compare(cfg, cases, sweep, out / "compare")
+        log(f"results {part}: {time.perf_counter() - begin:.0f} s")
+    return written
