@@ -51,7 +51,9 @@ def write_problem(tmp_path, agents="4\n9\n20\n38\n44\n", tasks="5\n0,8\n56,62,2\
 
 
 def play(capsys, path, out, *flags):
-    assert main(["lorr", "run", str(path), "--max-steps", "150", "--lorr-out", str(out), "--json", *flags]) == 0
+    assert (
+        main(["lorr", "run", str(path), "--max-steps", "150", "--lorr-out", str(out), "--json", *flags]) == 0
+    )
     return json.loads(capsys.readouterr().out), json.loads(out.read_text())
 
 
@@ -60,7 +62,10 @@ def test_load_maps_the_problem(tmp_path):
     lay = problem.layout
     assert (lay.height, lay.width) == (7, 9)
     assert {(p.row, p.col, p.role) for p in lay.io_points} == {
-        (0, 0, "output"), (6, 8, "output"), (0, 8, "input"), (6, 0, "input")
+        (0, 0, "output"),
+        (6, 8, "output"),
+        (0, 8, "input"),
+        (6, 0, "input"),
     }  # E -> output, S -> input; no corner points added
     assert not lay.passable[lay.cell(3, 7)] and not lay.passable[lay.cell(1, 1)]  # T and @
     assert problem.starts == (9, 20, 38, 44)
@@ -116,7 +121,10 @@ def test_segments_and_replay_refusals(tmp_path, capsys):
     [
         ({"mapFile": "maps/none.map"}, "field 'mapFile': "),
         ({"agentFile": "none.agents"}, "field 'agentFile': "),
-        ({"delayConfig": dict(DELAYS, eventModel="weibull")}, "field 'delayConfig.eventModel': unknown model"),
+        (
+            {"delayConfig": dict(DELAYS, eventModel="weibull")},
+            "field 'delayConfig.eventModel': unknown model",
+        ),
         ({"teamSize": 9}, "field 'teamSize' is 9"),
         ({"numTasksReveal": 0}, "field 'numTasksReveal': must be > 0"),
     ],
@@ -140,7 +148,9 @@ def test_bad_problem_files(tmp_path, capsys):
     (tmp_path / "maps" / "m.map").write_text(MAP.replace("height 7", "height 8"))
     assert "field 'mapFile'" in refused(path) and "header says height 8" in refused(path)
     path = write_problem(tmp_path, agents="4\n9\n10\n38\n44\n")  # cell 10 = (row 1, col 1) is '@'
-    assert "field 'agentFile'" in (line := refused(path)) and "line 4: start 10" in line and "obstacle" in line
+    assert (
+        "field 'agentFile'" in (line := refused(path)) and "line 4: start 10" in line and "obstacle" in line
+    )
     path = write_problem(tmp_path, tasks="2\n0,8\n5,63\n")  # 63 cells: 0..62
     line = refused(path)
     assert "field 'taskFile'" in line and "line 4: errand 63 is outside the 7x9 map" in line
