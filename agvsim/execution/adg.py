@@ -31,8 +31,11 @@ next action once its dependencies are met, else ``WAIT``. Progress is read from 
 have actually reached (and ``view.ready`` where the world has it: an AGV whose move has not ended
 has not completed it), so delays only postpone the actions that depend on them. When the plan is
 exhausted or out of date (a leg ended and the world gave a new target, a task was inserted, a
-point closed, an AGV failed) it waits for every AGV's move to end and replans from where the
-fleet is. :class:`Makespan` (from :meth:`ADGActor.makespan`, or per episode from
+point closed, an AGV failed) it replans at once, without waiting for the moves under way
+(:class:`InFlight`): out of step, at most one AGV is ready at a time, so waiting for all of them
+would never replan. An AGV still moving is planned from the cell it is heading to, and its plan
+starts with that move, so the graph still orders every later visit of the cell it leaves after
+its arrival. :class:`Makespan` (from :meth:`ADGActor.makespan`, or per episode from
 :class:`MakespanHook`) says what the delays cost: the planned makespan of the progress made
 beside the executed one, in steps and, where the world has a clock, simulated seconds.
 """
@@ -58,6 +61,7 @@ __all__ = [
     "ADGCBSActor",
     "ADGExecution",
     "ADGPrioritisedActor",
+    "InFlight",
     "Makespan",
     "MakespanHook",
     "build_adg",
@@ -244,6 +248,42 @@ class ADGExecution:
         return planned, end - self.start, end
 
 
+class InFlight:
+    """The move each AGV of each env is carrying out: the cell it left and the cell it heads for.
+
+    A world with ``ready`` (asynchronous grid and physics) ignores the actions of AGVs whose
+    move has not ended, so a plan made while some AGVs move must start them where their move
+    ends and still keep the cell they leave until they arrive (:meth:`plan_from`, :meth:`paths`).
+    """
+
+    def __init__(self, pos: np.ndarray):
+        self.src = np.array(pos, dtype=np.int64)
+        """``[n_envs, n_agvs]``: the cell each AGV's last move left."""
+        self.dst = np.array(pos, dtype=np.int64)
+        """``[n_envs, n_agvs]``: the cell its last move heads for (its own cell for a ``WAIT``)."""
+
+    def started(self, layout, view, moves: np.ndarray) -> None:
+        """Record ``moves`` (one world step's actions) for the AGVs that were ready to take them."""
+        pos, ready = view.pos, _ready_mask(view)
+        self.src = np.where(ready, pos, self.src)
+        self.dst = np.where(ready, layout.next_cell[pos, moves], self.dst)
+
+    def plan_from(self, e: int, cells: Sequence[int], ready: Sequence[bool]) -> list[int]:
+        """Where env ``e``'s plan starts each AGV: its cell when ready, else where its move ends."""
+        return [c if r else int(d) for c, r, d in zip(cells, ready, self.dst[e].tolist(), strict=True)]
+
+    def paths(self, e: int, ready: Sequence[bool], planned: Sequence[Sequence[int]]) -> list[list[int]]:
+        """``planned`` (paths from :meth:`plan_from`) with each moving AGV's move in front (one step
+        from the cell it leaves), and a one-step wait in front of the others; as they are when no
+        AGV moves."""
+        if all(ready):
+            return [list(p) for p in planned]
+        return [
+            [int(p[0]) if r else int(s), *p]
+            for p, r, s in zip(planned, ready, self.src[e].tolist(), strict=True)
+        ]
+
+
 # ---------------------------------------------------------------------- what delays cost
 @dataclass(frozen=True)
 class Makespan:
@@ -368,6 +408,15 @@ class ADGActor(PlannerActor):
             raise PlanError(f"ADG planner {self.planner!r}: expected 'prioritised' or 'cbs'")
         self.time_limit, self.cbs_time_limit = time_limit, cbs_time_limit
 
+    def reset(self, view, rngs):
+        super().reset(view, rngs)
+        self._moves = InFlight(view.pos)
+
+    def act(self, obs, mask, view):
+        moves = super().act(obs, mask, view)
+        self._moves.started(self.layout, view, moves)
+        return moves
+
     def _env_reset(self, view, rng):
         return _ADGState(rng)
 
@@ -381,21 +430,20 @@ class ADGActor(PlannerActor):
                 self.stats.off_plan += 1
                 state.key = None
             if run.exhausted or key != state.key:
-                if not all(r or f for r, f in zip(ready, view.frozen[e].tolist(), strict=True)):
-                    return list(cells)  # every AGV waits until every move has ended
                 state.runs.append(run)
                 state.run = run = None
         if run is None:
-            state.run = run = self._plan(e, view, graph, cells, goals)
+            state.run = run = self._plan(e, view, graph, cells, goals, ready)
             if run is None:  # no usable plan: everyone waits, and a new try next step
                 self.stats.fallbacks += 1
                 return list(cells)
             state.key = key
         return run.next_cells(ready)
 
-    def _plan(self, e: int, view, graph, cells, goals) -> ADGExecution | None:
+    def _plan(self, e: int, view, graph, cells, goals, ready) -> ADGExecution | None:
         """A complete plan of the current legs from ``cells`` and its execution, or None (no plan in
-        time, or its ADG has a cycle).
+        time, two AGVs in one cell, or its ADG has a cycle). AGVs not ``ready`` are planned from
+        where their move ends, with that move in front (:class:`InFlight`).
 
         Prioritised plans reserve the goal of an AGV that gets a next leg there only up to its
         arrival (:func:`~agvsim.execution.replan.holds`), as the lifelong actors do: holding every
@@ -403,6 +451,11 @@ class ADGActor(PlannerActor):
         aisle); AGVs planned through such a goal wait for the replan its arrival brings."""
         state: _ADGState = self._envs[e]
         self.stats.replans += 1
+        here = cells
+        cells = self._moves.plan_from(e, here, ready)
+        if len(set(cells)) < len(cells):
+            return None  # a world that put two AGVs in one cell: no plan can start there
+        goals = [c if g == h else g for g, h, c in zip(goals, here, cells, strict=True)]
         paths = None
         if self.planner == "cbs":
             paths = cbs_paths(graph, cells, goals, self.cbs_time_limit)
@@ -415,7 +468,7 @@ class ADGActor(PlannerActor):
             leaves = [not h for h in hold]
         if paths is None:
             return None
-        adg = build_adg(paths, leaves=leaves)
+        adg = build_adg(self._moves.paths(e, ready, paths), leaves=leaves)
         return ADGExecution(adg, int(view.t[e])) if is_acyclic(adg) else None
 
     # ------------------------------------------------------------------ reports
@@ -433,8 +486,13 @@ class ADGActor(PlannerActor):
 
 def _ready(view, e: int) -> list[bool]:
     """Env ``e``'s AGVs whose move has ended (all of them in worlds without ``ready``)."""
+    return _ready_mask(view)[e].tolist()
+
+
+def _ready_mask(view) -> np.ndarray:
+    """``[n_envs, n_agvs]``: the AGVs whose move has ended (all of them in worlds without ``ready``)."""
     ready = getattr(view, "ready", None)
-    return [True] * view.n_agvs if ready is None else [bool(r) for r in ready[e]]
+    return np.ones(view.pos.shape, dtype=bool) if ready is None else np.asarray(ready, dtype=bool)
 
 
 class ADGPrioritisedActor(ADGActor):

@@ -41,7 +41,7 @@ import numpy as np
 from ..episode import FleetView
 from ..grid import GridConfig, GridCore
 from ..moves import Move
-from .adg import ADGExecution, Makespan, build_adg, is_acyclic, makespan
+from .adg import ADGExecution, InFlight, Makespan, build_adg, is_acyclic, makespan
 from .base import PlanStats, moves_to
 from .replan import plan_key
 
@@ -102,8 +102,7 @@ class RolledADG:
             actor = copy.deepcopy(self.actor)
             actor.reset(FleetView(model), [rng.spawn(1)[0]])
             self._envs.append(_EnvState(actor, model))
-        self._from = np.array(view.pos, dtype=np.int64)  # the cell each AGV's last move left
-        self._to = np.array(view.pos, dtype=np.int64)  # the cell it is heading to
+        self._moves = InFlight(view.pos)
 
     def act(self, obs: np.ndarray, mask: np.ndarray, view: FleetView) -> np.ndarray:
         pos, ready = view.pos, np.asarray(view.ready, dtype=bool)
@@ -131,9 +130,7 @@ class RolledADG:
                 run.observe(cells, rdy, now)
             nxt = np.asarray(run.next_cells(rdy), dtype=np.int64)
             moves[e] = moves_to(self.layout, pos[e], nxt)
-            start = ready[e]
-            self._from[e, start] = pos[e][start]
-            self._to[e, start] = self.layout.next_cell[pos[e][start], moves[e][start]]
+        self._moves.started(self.layout, view, moves)
         self.stats.steps += 1
         return moves
 
@@ -143,15 +140,14 @@ class RolledADG:
         return the plan's execution, or None when no usable plan comes out (two AGVs in one cell,
         a cycle left in the graph)."""
         moving = ~np.asarray(view.ready[e], dtype=bool)
-        start = np.where(moving, self._to[e], view.pos[e])
+        start = np.asarray(self._moves.plan_from(e, view.pos[e].tolist(), (~moving).tolist()))
         if len(set(start.tolist())) < len(start):
             return None
         model = state.model
         model.t[0] = view.t[e]
         model.load_env_state(view.env_state(e), start)
-        paths = [[int(c)] for c in start]
-        for i in np.flatnonzero(moving).tolist():
-            paths[i][0] = int(self._from[e, i])  # it holds the cell it leaves until its move ends
+        # a moving AGV holds the cell it leaves until its move ends (its first model step is a wait)
+        paths = [[int(c)] for c in np.where(moving, self._moves.src[e], start)]
         snapshot = model.env_state(0)  # legs do not advance in the model
         mview = FleetView(model)
         for step in range(self.window):

@@ -13,7 +13,16 @@ import pytest
 
 from agvsim.actors import actor_names, make_actor
 from agvsim.episode import FleetView, Hook, actor_rngs, make_world, run_episodes
-from agvsim.execution.adg import ADG, ADGExecution, Makespan, MakespanHook, build_adg, is_acyclic, makespan
+from agvsim.execution.adg import (
+    ADG,
+    ADGExecution,
+    ADGPrioritisedActor,
+    Makespan,
+    MakespanHook,
+    build_adg,
+    is_acyclic,
+    makespan,
+)
 from agvsim.grid import GridConfig
 from agvsim.layout import Layout
 from agvsim.moves import Move
@@ -258,3 +267,23 @@ def test_an_agv_still_settling_is_waited_for_through_ready():
     assert m["tasks_done"][0] == 5 and m["conflicts"][0] == 0 and settling > 10
     _assert_strictly_ordered(np.array(cells))
     assert actor.stats.off_plan == 0 and actor.stats.fallbacks == 0
+
+
+class PlanWatch(ADGPrioritisedActor):
+    """``adg-prioritised`` that records, per replan, whether some AGV was still moving."""
+
+    def _plan(self, e, view, graph, cells, goals, ready):
+        self.moving_at_replan = getattr(self, "moving_at_replan", []) + [not all(ready)]
+        return super()._plan(e, view, graph, cells, goals, ready)
+
+
+def test_out_of_step_the_actor_replans_round_the_moves_under_way():
+    """Out of step at most one AGV is ready at a time: once a leg ends the actor replans at once,
+    AGVs still moving planned from where their move ends (waiting for every move to end, it
+    stalled: episode 1 of seed 3 ended with 4 of 5 tasks, and asynchronous physics completed none)."""
+    lay = Layout.preset("paper")
+    config = GridConfig(n_agvs=5)
+    actor = PlanWatch(lay, config)
+    for m in run_episodes(make_world("async-grid", lay, config, 1), actor, 3, seed=3).metrics:
+        assert m["success"] == 1 and m["tasks_done"] == 5 and m["conflicts"] == 0 and m["obstacle_hits"] == 0
+    assert sum(actor.moving_at_replan) >= 3 and actor.stats.fallbacks == 0
