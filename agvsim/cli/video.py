@@ -22,7 +22,9 @@ SEED: int = default(0)
 value still counts as given: ``--seed 0`` with a trace, ``--camera top`` for a raster."""
 SPEED = 2.0
 """Simulated seconds per second of physics video when ``--speed`` is left out."""
-RUN_FLAGS = ("layout", "n_agvs", "checkpoint", "policy", "max_steps", "lifelong", "seed")
+RUN_FLAGS = (
+    "layout", "n_agvs", "checkpoint", "policy", "max_steps", "lifelong", "seed", "execution", "execution_window",
+)  # fmt: skip
 """Flags that choose the episode: a saved trace is one already played, so none can be given with it."""
 PHYSICS_FLAGS = ("camera", "follow_agv", "speed", "shadows")
 """Flags of a 3-D physics film: the grid raster has no camera, speed or shadows."""
@@ -48,6 +50,8 @@ def render(
     max_steps: int = MAX_STEPS,
     lifelong: Switch = False,
     seed: int = SEED,
+    execution: str | None = None,
+    execution_window: int | None = None,
     out: Path | None = None,
     gif: bool = False,
     shadows: Switch = False,
@@ -78,6 +82,9 @@ def render(
         max_steps: Steps per episode.
         lifelong: AGVs keep taking new tasks.
         seed: Seed of tasks, start cells and moves: the video shows episode 0 of it.
+        execution: adg: execute the actor through the action-dependency graphs of short plans
+            rolled out in the grid (agvsim.execution.rolled); deadlock-free out of step.
+        execution_window: Steps rolled out per plan with --execution adg (default 8; >= 1).
         out: Output file (.mp4 or .gif); default renders/<world>-rollout.mp4.
         gif: Also write a GIF beside the MP4.
         shadows: Render shadows (slower).
@@ -85,8 +92,10 @@ def render(
         quiet: No progress.
         json: Print what was written (and the episode's metrics) as JSON instead of a table.
     """
+    from ..execution.rolled import check_execution
     from ..grid import GridConfig
 
+    check_execution(execution, execution_window)  # one line for a bad name or window, before any work
     positive(
         n_agvs=n_agvs, width=width, height=height, fps=fps, speed=speed, steps=steps,
         video_seconds=video_seconds, tasks=tasks, max_steps=max_steps,
@@ -96,6 +105,7 @@ def render(
     flags = dict(
         layout=layout, n_agvs=n_agvs, checkpoint=checkpoint, policy=policy, max_steps=max_steps,
         lifelong=lifelong, seed=seed, camera=camera, follow_agv=follow_agv, speed=speed, shadows=shadows,
+        execution=execution, execution_window=execution_window,
     )  # fmt: skip
     if trace is not None:
         typed = _typed(flags, RUN_FLAGS)
@@ -132,6 +142,14 @@ def render(
     )
     lay = None if checkpoint is not None else layout
     out = _writable_video(out or Path("renders") / f"{world}-rollout.mp4", gif)
+    actor = None
+    if execution is not None:  # the actor resolved here, to run it under the execution rule
+        from ..actors import resolve_actor
+        from ..execution.wrappers import wrapped
+
+        inner, lay, config = resolve_actor(name, checkpoint, lay, config)
+        filmed = "physics" if world == SIDE_BY_SIDE else world
+        actor = wrapped(inner, config, filmed, execution=execution, window=execution_window)
     if _physical(world) and steps is None and video_seconds is None and tasks is None:
         steps = PHYSICS_STEPS
     if not _physical(world):
@@ -140,7 +158,7 @@ def render(
         result = render_grid_rollout(
             lay, config, policy=name, steps=steps, seed=seed, out=out, fps=fps or 8, gif=gif,
             progress=not quiet, checkpoint=checkpoint, width=width, height=height,
-            video_seconds=video_seconds, tasks=tasks, world=world,
+            video_seconds=video_seconds, tasks=tasks, world=world, actor=actor,
         )  # fmt: skip
     else:
         from ..render.egl import ensure_egl
@@ -153,8 +171,10 @@ def render(
             height=height, camera=camera, gif=gif, progress=not quiet, checkpoint=checkpoint,
             side_by_side=world == SIDE_BY_SIDE, speed=SPEED if speed is None else speed,
             video_seconds=video_seconds, tasks=tasks,
-            follow_agv=follow_agv, shadows=shadows,
+            follow_agv=follow_agv, shadows=shadows, actor=actor,
         )  # fmt: skip
+    if actor is not None:
+        result["adg_makespan"] = actor.makespan(0).summary()
     if json:
         print_pairs("render", result, as_json=True)
     else:

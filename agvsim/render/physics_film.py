@@ -125,7 +125,9 @@ def render_physics_rollout(
 
     Args:
         layout, config, policy, seed, checkpoint, actor: as :func:`render_grid_rollout`.
-        steps: most env steps (macro-steps) to run (default ``config.max_steps``).
+        steps: most env steps to run (default: until the episode ends; lock-step physics ends after
+            ``config.max_steps`` macro-steps, asynchronous physics, whose steps count simulated
+            time, once every AGV has used its ``max_steps`` decisions).
         out: ``.mp4`` (plus a ``.gif`` beside it with ``gif``) or ``.gif`` (GIF only).
         fps: frames per second of video.
         width, height: size of the physics frame (multiples of 16).
@@ -161,8 +163,6 @@ def render_physics_rollout(
     if fps <= 0 or speed <= 0:
         raise ValueError(f"fps and speed must be > 0, got fps={fps}, speed={speed}")
     act, layout, config = resolve_actor(policy, checkpoint, layout, config, actor=actor)
-    if steps is None:
-        steps = config.max_steps
     check_duration(steps, video_seconds, tasks)
     check_gif_scale(gif_scale)
     out, gif_path, only_gif = video_outputs(out, gif)

@@ -85,6 +85,8 @@ HONOURED = {
         "video_seconds": "when the video stops",
         "tasks": "when the video stops",
         "seed": "the episode",
+        "execution": "the actor executed through ADGs of rolled-out plans",
+        "execution_window": "the steps rolled out per plan",
         "out": "the file",
         "gif": "a GIF beside",
         "shadows": "the look",

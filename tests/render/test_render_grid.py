@@ -320,3 +320,32 @@ def test_render_draws_an_async_grid_episode_with_the_raster(tmp_path, capsys):
     assert read_video(out) == (film["steps"] + 1, (160, 160), 8.0)
     assert main(["rollout", "--world", "grid", *run_argv, "--seed", "2", "--episodes", "1", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["episodes"][0] != played  # another world, not the grid
+
+
+def test_render_execution_adg_films_the_episode_rollout_plays(tmp_path, capsys):
+    """``render --execution adg`` films the actor under ADG execution: the episode ``rollout
+    --execution adg`` plays (not the bare actor's), with its planned against executed makespan;
+    a bad name or window is refused in one line before any file exists."""
+    import json
+
+    from agvsim.cli import main
+
+    run_argv = ["--policy", "shortest-path", "--layout", "small", "--n-agvs", "4", "--max-steps", "15"]
+    run_argv += ["--seed", "2"]
+    adg = ["--execution", "adg", "--execution-window", "4"]
+    out = tmp_path / "a.mp4"
+    argv = ["render", "--world", "async-grid", *run_argv, "--width", "160", "--height", "160", "--quiet"]
+    assert main([*argv, *adg, "--json", "--out", str(out)]) == 0
+    film = json.loads(capsys.readouterr().out)
+    rollout = ["rollout", "--world", "async-grid", *run_argv, "--episodes", "1", "--json"]
+    assert main([*rollout, *adg]) == 0
+    played = json.loads(capsys.readouterr().out)
+    assert film["metrics"] == played["episodes"][0] and film["adg_makespan"] == played["adg_makespan_env0"]
+    assert main(rollout) == 0
+    assert json.loads(capsys.readouterr().out)["episodes"][0] != played["episodes"][0]  # the rule changed it
+    assert read_video(out) == (film["steps"] + 1, (160, 160), 8.0)
+    bad_out = tmp_path / "b.mp4"
+    for bad in (["--execution", "fast"], ["--execution-window", "2"], [*adg[:2], "--execution-window", "0"]):
+        assert main([*argv, *bad, "--out", str(bad_out)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "--execution" in err[0] and not bad_out.exists(), err

@@ -276,6 +276,27 @@ def test_side_by_side_rollout_shows_grid_and_physics(tmp_path):
     assert read_video(out) == (info["frames"], size, 5.0)
 
 
+@pytest.mark.slow
+@needs_egl
+def test_a_film_of_asynchronous_physics_runs_to_the_episodes_end(tmp_path):
+    """Out of step a step counts simulated time, not decisions: the film used to stop after
+    ``max_steps`` of them (the 112 s episode of a validate report was shown for its first 45 %)."""
+    from agvsim.actors import make_actor
+    from agvsim.episode import run_episodes
+    from agvsim.physics.asynchronous import AsyncPhysicsCore
+
+    lay, config = Layout.preset("small"), GridConfig(n_agvs=2, max_steps=6)
+    info = render_physics_rollout(
+        lay, config, policy="shortest-path", fps=2, width=160, height=128, out=tmp_path / "a.mp4",
+        progress=False, speed=4.0, world=AsyncPhysicsCore(lay, config),
+    )  # fmt: skip
+    actor = make_actor("shortest-path", lay, config)
+    unfilmed = run_episodes(AsyncPhysicsCore(lay, config), actor, 1, seed=0).metrics[0]
+    assert info["steps"] > config.max_steps and info["metrics"] == pytest.approx(unfilmed, nan_ok=True)
+    assert info["sim_time"] == pytest.approx(unfilmed["sim_time"])
+    assert info["frames"] == 1 + math.floor(info["sim_time"] * 2 / 4.0 + 1e-9)
+
+
 @needs_egl
 def test_a_checkpoint_policy_drives_the_physics_rollout(tmp_path):
     from agvsim.rl.config import TrainConfig
