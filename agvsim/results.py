@@ -544,6 +544,8 @@ def run_results(
     source = out if (out / TRAINING_INPUT).is_file() else Path(root)
     if "training" in parts and not (source / TRAINING_INPUT).is_file():
         raise ValueError(f"{source / TRAINING_INPUT}: the training part's input not found")
+    if {"learned", "compare"} & set(parts) and not shipped_checkpoints():
+        raise ValueError(f"{CHECKPOINTS}: no shipped checkpoint (*.pt) found; run from the repository root")
     for part in (p for p in PARTS if p in parts):
         begin = time.perf_counter()
         if part == "learned":
