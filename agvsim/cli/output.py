@@ -38,8 +38,13 @@ def print_json(data) -> None:
 
 
 def table(title: str | None, headers: Sequence[str], rows: Sequence[Sequence[str]], first_left: bool = True):
-    """A rich table whose cells fold instead of ending in an ellipsis; numbers right-aligned."""
-    out = Table(title=title)
+    """A rich table whose cells fold instead of ending in an ellipsis; numbers right-aligned.
+
+    The table is at least as wide as the longest word of its title (up to the console's width), so
+    a title naming a file wraps between words instead of folding the name (``generalist-5agv-lstm.``
+    / ``pt``) over a narrow table."""
+    widest = max((len(word) for word in title.split()), default=0) if title else 0
+    out = Table(title=title, min_width=widest + 2 if widest else None)
     for k, header in enumerate(headers):
         out.add_column(header, justify="left" if first_left and k == 0 else "right", overflow="fold")
     for row in rows:

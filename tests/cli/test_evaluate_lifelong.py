@@ -1,4 +1,4 @@
-"""`agvsim evaluate` in lifelong mode: no episode succeeds there, so it reports throughput instead."""
+"""`agvsim evaluate`'s summary: throughput in lifelong mode (no episode succeeds there), titles kept whole."""
 
 from __future__ import annotations
 
@@ -44,3 +44,11 @@ def test_the_figure_is_the_one_compare_reports(capsys):
 def test_episode_mode_still_reports_success(capsys):
     table = run(capsys, "evaluate", *ARGS, "--episodes", "2")
     assert "success" in table and "throughput" not in table
+
+
+def test_a_long_title_wraps_between_words_not_inside_a_file_name(capsys):
+    """In a pipe (80 columns) the title is wider than the table: it wraps, but the name stays whole."""
+    name = "assets/checkpoints/generalist-5agv-lstm.pt"
+    out = run(capsys, "evaluate", "--checkpoint", name, "--episodes", "1")
+    assert any(name in line for line in out.splitlines())
+    assert max(len(line) for line in out.splitlines()) <= 80
