@@ -23,6 +23,9 @@ def plan(
 ) -> None:
     """Solve one MovingAI instance with a one-shot solver: solved, sum of costs, lower bound, makespan, time.
 
+    Also the sum of costs over the lower bound (``ratio``) and, for anytime solvers (lacam, lns),
+    when the first plan was there (``first_seconds``; for the others the plan's own time).
+
     The instance is the first --agents agents of a .scen file (start and goal of each) on the layout
     it was made for (a MovingAI .map file, a layout file or a preset of the same size). The plan is
     checked by the independent plan checker. With --out the plan is written, one line per agent in
@@ -69,8 +72,10 @@ def plan(
         "valid": valid,
         "sum_of_costs": result.sum_of_costs if result.solved else None,
         "lower_bound": bound,
+        "ratio": round(result.sum_of_costs / bound, 4) if result.solved and bound else None,
         "makespan": result.makespan if result.solved else None,
         "seconds": result.seconds,
+        "first_seconds": result.stats.get("first_seconds", result.seconds) if result.solved else None,
         "reason": result.reason,
         "out": str(out) if out is not None and result.solved else None,
     }

@@ -3,14 +3,21 @@
 LaCAM finds a plan for dense instances quickly but with long detours. LNS then improves it while
 time is left: pick a few agents (the *neighbourhood*), drop their paths, replan them one by one
 with space-time A* around everybody else's paths, and keep the result if the sum of costs fell.
-Every accepted plan is conflict-free, so the search can stop at any time. Three ways of picking
-the neighbourhood are mixed adaptively (the one that has been improving more gets picked more):
+Every accepted plan is conflict-free, so the search can stop at any time. Four ways of picking
+the neighbourhood and three sizes of it (half, once and twice ``size`` agents) are mixed
+adaptively: the heuristic and the size that have been lowering the cost more per agent
+replanned get picked more (big neighbourhoods pay on sparse random instances, small ones where
+goal sequences share output points).
 
 - ``random``: agents drawn uniformly;
 - ``delayed``: the agent furthest above its shortest path, plus agents whose paths cross the
   cells of its shortest path (those that made it wait or detour);
 - ``place``: a random cell of a random agent's path at a random time, and the agents that pass
-  that cell closest in time (the traffic at a crossing or an output point).
+  that cell closest in time (the traffic at a crossing or an output point);
+- ``goal``: a delayed agent and the agents that pass over its final goal after it could have
+  been resting there (who knocked it off its goal, or kept it from settling), replanned with it
+  first. PIBT-based first plans (LaCAM) lose most of their cost this way: agents get to their
+  goals about on time, and are pushed off again by agents passing through one-lane aisles.
 
 :func:`lns_plan` is the one-shot planner built on it: the best first plan of prioritised planning
 and LaCAM, then LNS for the rest of the time limit.
@@ -32,7 +39,7 @@ from .paths import PlanResult, trim
 from .prioritised import prioritised_plan
 from .spacetime import Reservations, SearchTimeout, plan_path
 
-_HEURISTICS = ("random", "delayed", "place")
+_HEURISTICS = ("random", "delayed", "place", "goal")
 _EXPANSIONS = 4_000  # per replanned agent: a failing search gives up instead of sweeping all space-time
 
 
@@ -44,8 +51,10 @@ def improve(
     time_limit: float = 1.0,
     rng: np.random.Generator | int = 0,
     size: int = 4,
+    max_iterations: int | None = None,
 ) -> PlanResult:
-    """Lower the sum of costs of a conflict-free plan ``paths`` by LNS until ``time_limit``.
+    """Lower the sum of costs of a conflict-free plan ``paths`` by LNS until ``time_limit``
+    (or ``max_iterations`` neighbourhoods: a budget that makes the result the same on any machine).
 
     Returns a solved result whose paths are never worse than ``paths``; ``stats`` holds
     ``iterations``, ``accepted`` and ``initial_cost``. Raises :class:`~agvsim.planners.paths.PlanError` if ``paths`` is
@@ -62,24 +71,33 @@ def improve(
     costs = [len(p) - 1 for p in plan]
     initial = sum(costs)
     shortest = [graph.chain_cost(s, g) for s, g in zip(starts, goals, strict=True)]
-    size = max(1, min(size, n))
-    weights = np.ones(len(_HEURISTICS))
+    # Two adaptive choices: the heuristic, and the neighbourhood size (half, once, twice ``size``).
+    sizes = sorted({max(1, min(k, n)) for k in (size // 2, size, 2 * size)})
+    weights, size_weights = np.ones(len(_HEURISTICS)), np.ones(len(sizes))
     iterations = accepted = 0
     reservations = Reservations(graph.n_cells)  # everybody's paths; a group's are lifted while it replans
     for path in plan:
         reservations.reserve_path(path)
-    while n > 1 and time.perf_counter() < deadline:
+    while (
+        n > 1 and time.perf_counter() < deadline and (max_iterations is None or iterations < max_iterations)
+    ):
         iterations += 1
         h = int(rng.choice(len(_HEURISTICS), p=weights / weights.sum()))
-        if _HEURISTICS[h] == "random":
-            group = rng.choice(n, size, replace=False).tolist()
-        elif _HEURISTICS[h] == "delayed":
-            group = _delayed_group(graph, starts, goals, plan, costs, shortest, size, rng)
+        z = int(rng.choice(len(sizes), p=size_weights / size_weights.sum()))
+        heuristic, k = _HEURISTICS[h], sizes[z]
+        if heuristic == "random":
+            group = rng.choice(n, k, replace=False).tolist()
+        elif heuristic == "delayed":
+            group = _delayed_group(graph, starts, goals, plan, costs, shortest, k, rng)
+        elif heuristic == "place":
+            group = _place_group(plan, k, rng)
         else:
-            group = _place_group(plan, size, rng)
-        new = _replan(graph, starts, goals, plan, group, reservations, rng, deadline)
+            group = _goal_group(plan, costs, shortest, k, rng)
+        new = _replan(graph, starts, goals, plan, group, reservations, rng, deadline, heuristic == "goal")
         gain = 0 if new is None else sum(costs[i] for i in group) - sum(len(new[i]) - 1 for i in group)
-        weights[h] = 0.9 * weights[h] + 0.1 * max(gain, 0) + 1e-3
+        reward = 0.1 * max(gain, 0) / k + 1e-3  # gain per agent replanned
+        weights[h] = 0.9 * weights[h] + reward
+        size_weights[z] = 0.9 * size_weights[z] + reward
         if new is not None and gain > 0:
             accepted += 1
             for i in group:
@@ -104,42 +122,48 @@ def lns_plan(
     goal_seqs: Sequence[Sequence[int]],
     time_limit: float = 10.0,
     rng: np.random.Generator | int = 0,
-    size: int = 4,
-    share: float = 0.15,
+    size: int = 8,
+    share: float = 0.1,
+    max_iterations: int | None = None,
 ) -> PlanResult:
-    """One-shot planning: the best of a few first plans, then LNS improvement until ``time_limit``.
+    """One-shot planning: LaCAM's first plan or a cheaper prioritised one, then LNS until ``time_limit``.
 
-    First plans, each given ``share`` of the time limit: prioritised planning (short plans when
-    it works), LaCAM with PIBT's swap operation (fast and almost always solves; long plans where
-    many agents share a goal, such as an output point) and LaCAM without it. The cheapest one
-    seeds LNS. If none was found, LaCAM with swap gets the rest of the time. ``stats`` says which
-    plan seeded LNS (``first``) and what each candidate cost (``candidates``).
+    LaCAM with PIBT's swap operation and free-cell tie-break comes first: it almost always solves,
+    and fast, so it may take the whole time limit and LNS always has a plan to start from when
+    there is one. Prioritised planning then gets ``share`` of the time limit (at most what is
+    left) and seeds LNS instead if it is cheaper (short plans when it works; it fails on dense
+    instances). LaCAM without the swap operation, once a third candidate, never gave the
+    cheapest plan on the paper warehouse's task and random instances and is no longer tried.
+    ``stats`` says which plan seeded LNS (``first``), what it cost (``first_cost``), when the
+    first plan was there (``first_seconds``) and what each candidate cost (``candidates``;
+    ``None``: none within its budget, or no budget left). ``size``: agents per neighbourhood, as in :func:`improve`
+    (8: with 200 agents on the 63 x 161 warehouse, 40 neighbourhoods of 8 took LaCAM's plans
+    from 1.45-1.62x the lower bound to 1.11-1.13x, of 4 to 1.24-1.26x, in about 20 % more time);
+    ``max_iterations`` bounds the LNS neighbourhoods as there.
     """
     begin = time.perf_counter()
     rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
     # One generator per stage, so that how long one stage ran does not change what the next draws.
-    pp_rng, swap_rng, plain_rng, lns_rng = rng.spawn(4)
-    budget = time_limit * share
-    candidates = {
-        "prioritised": prioritised_plan(layout, starts, goal_seqs, time_limit=budget, rng=pp_rng),
-        "lacam-swap": lacam(layout, starts, goal_seqs, time_limit=budget, rng=swap_rng, swap=True),
-        "lacam": lacam(layout, starts, goal_seqs, time_limit=budget, rng=plain_rng, swap=False),
-    }
-    solved = {name: r for name, r in candidates.items() if r.solved}
-    if not solved:
-        last = lacam(layout, starts, goal_seqs, time_limit=time_limit - _since(begin), rng=swap_rng)
-        if not last.solved:
-            return last
-        solved = {"lacam-swap": last}
+    pp_rng, swap_rng, _, lns_rng = rng.spawn(4)
+    first_try = lacam(layout, starts, goal_seqs, time_limit=time_limit, rng=swap_rng, prefer_free=True)
+    if not first_try.solved:
+        return first_try
+    first_seconds = _since(begin)
+    budget = max(0.0, min(time_limit * share, time_limit - first_seconds))
+    candidates: dict[str, PlanResult | None] = {"lacam-swap": first_try, "prioritised": None}
+    if budget > 0:  # prioritised planning tries one order whatever its time limit
+        candidates["prioritised"] = prioritised_plan(layout, starts, goal_seqs, time_limit=budget, rng=pp_rng)
+    solved = {name: r for name, r in candidates.items() if r is not None and r.solved}
     source = min(solved, key=lambda name: solved[name].sum_of_costs)
     first = solved[source]
     left = max(0.0, time_limit - _since(begin))
-    better = improve(layout, starts, goal_seqs, first.paths, left, lns_rng, size)
+    better = improve(layout, starts, goal_seqs, first.paths, left, lns_rng, size, max_iterations)
     stats = {
         **better.stats,
         "first": source,
         "first_cost": first.sum_of_costs,
-        "candidates": {name: r.sum_of_costs if r.solved else None for name, r in candidates.items()},
+        "first_seconds": first_seconds,
+        "candidates": {name: r.sum_of_costs if r and r.solved else None for name, r in candidates.items()},
     }
     return PlanResult(True, better.paths, seconds=_since(begin), stats=stats)
 
@@ -153,8 +177,10 @@ def _replan(
     reservations: Reservations,
     rng: np.random.Generator,
     deadline: float,
+    lead: bool = False,
 ) -> dict[int, list[int]] | None:
-    """New paths for ``group`` around everybody else's, in random order, or ``None`` if one fails.
+    """New paths for ``group`` around everybody else's, in random order (with ``lead``, its first
+    agent first and the rest in random order), or ``None`` if one fails.
 
     On success ``reservations`` hold the new paths; on failure (or timeout) the old ones again.
     """
@@ -162,7 +188,8 @@ def _replan(
         reservations.release_path(plan[i])
     new: dict[int, list[int]] = {}
     try:
-        for i in rng.permutation(group).tolist():
+        order = [group[0], *rng.permutation(group[1:]).tolist()] if lead else rng.permutation(group).tolist()
+        for i in order:
             path = plan_path(
                 graph, starts[i], goals[i], reservations, deadline=deadline, max_expansions=_EXPANSIONS
             )
@@ -191,10 +218,28 @@ def _delayed_group(graph, starts, goals, plan, costs, shortest, size, rng) -> li
     cells = set(_shortest_cells(graph, starts[a], goals[a] or [starts[a]]))
     crossing = [j for j, p in enumerate(plan) if j != a and not cells.isdisjoint(p)]
     rng.shuffle(crossing)
-    group = [a, *crossing[: size - 1]]
+    return _fill([a, *crossing[: size - 1]], len(plan), size, rng)
+
+
+def _goal_group(plan, costs, shortest, size, rng) -> list[int]:
+    """A delayed agent (the most delayed half drawn at random) and the agents that stand on its
+    final goal after the time it could have reached it, earliest first."""
+    delay = np.array(costs) - np.array(shortest)
+    if delay.max() <= 0:
+        return rng.choice(len(plan), size, replace=False).tolist()
+    a = int(rng.choice(np.flatnonzero(delay >= delay.max() * 0.5)))
+    goal, since = plan[a][-1], shortest[a]
+    passers: dict[int, int] = {}
+    for j, p in enumerate(plan):
+        if j != a and len(p) > since and goal in p[since:]:
+            passers[j] = p.index(goal, since)
+    return _fill([a, *sorted(passers, key=passers.__getitem__)[: size - 1]], len(plan), size, rng)
+
+
+def _fill(group: list[int], n: int, size: int, rng: np.random.Generator) -> list[int]:
+    """``group`` topped up to ``size`` agents with random others."""
     if len(group) < size:
-        others = [j for j in rng.permutation(len(plan)).tolist() if j not in group]
-        group += others[: size - len(group)]
+        group = group + [j for j in rng.permutation(n).tolist() if j not in group][: size - len(group)]
     return group
 
 
@@ -209,10 +254,7 @@ def _place_group(plan: list[list[int]], size: int, rng: np.random.Generator) -> 
         if j != a and times:
             gaps.append((min(abs(u - t) for u in times), float(rng.random()), j))
     gaps.sort()
-    group = [a, *(j for _, _, j in gaps[: size - 1])]
-    if len(group) < size:
-        group += [j for j in rng.permutation(len(plan)).tolist() if j not in group][: size - len(group)]
-    return group
+    return _fill([a, *(j for _, _, j in gaps[: size - 1])], len(plan), size, rng)
 
 
 def _shortest_cells(graph: PlanGraph, start: int, goals: list[int]) -> list[int]:

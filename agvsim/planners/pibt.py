@@ -41,6 +41,7 @@ def pibt_step(
     fixed: dict[int, int] | None = None,
     swap: bool = True,
     orders: Sequence[Sequence[int]] | None = None,
+    prefer_free: bool = False,
 ) -> list[int] | None:
     """Next cell of every agent after one PIBT step.
 
@@ -59,6 +60,9 @@ def pibt_step(
             unused. What a collision shield gives (:mod:`agvsim.execution.shield`): a learned
             policy's preferences, resolved by priority inheritance. An agent that cannot take
             any of them stays.
+        prefer_free: between cells equally near its goal, an agent takes one nobody stands on
+            before one it would have to push somebody out of (LaCAM3's tie-break: fewer pushes,
+            fewer agents knocked off their goals); the seeded rotation breaks the remaining ties.
 
     Returns:
         The next cells, or ``None`` when ``fixed`` leaves no conflict-free step (without
@@ -79,7 +83,10 @@ def pibt_step(
     helper = _Swap(succ, fields, cells, goals, occupied, nxt) if swap else None
 
     def frame(i: int) -> list:
-        cands = _candidates(succ, fields, cells, rotation, i) if orders is None else list(orders[i])
+        if orders is not None:
+            cands = list(orders[i])
+        else:
+            cands = _candidates(succ, fields, cells, rotation, i, occupied if prefer_free else None)
         puller = helper.partner(i, cands) if helper is not None else -1
         if puller >= 0:
             cands.reverse()  # step back from the goal and pull the partner along (see _Swap)
@@ -202,12 +209,17 @@ class _Swap:
         return False
 
 
-def _candidates(succ, fields, cells, rotation, i) -> list[int]:
-    cands = succ[cells[i]]
+def _candidates(succ, fields, cells, rotation, i, occupied=None) -> list[int]:
+    """Agent ``i``'s next cells, nearest its goal first; with ``occupied``, free cells first among equals."""
+    here = cells[i]
+    cands = succ[here]
     if rotation is not None:
         r = rotation[i] % len(cands)
         cands = cands[r:] + cands[:r]
-    return sorted(cands, key=fields[i].__getitem__)
+    field = fields[i]
+    if occupied is None:
+        return sorted(cands, key=field.__getitem__)
+    return sorted(cands, key=lambda c: 2 * field[c] + (c != here and c in occupied))
 
 
 class PIBT:
@@ -217,11 +229,22 @@ class PIBT:
         layout: the warehouse.
         n_agents: fleet size.
         rng: a generator or seed for the tie-breaking and the distinct base priorities.
+        swap: PIBT's swap operation (:class:`_Swap`).
+        prefer_free: the free-cell tie-break of :func:`pibt_step` (off for the online actors,
+            whose recorded outputs predate it; the one-shot solver :func:`pibt_solve` uses it).
     """
 
-    def __init__(self, layout: Layout, n_agents: int, rng: np.random.Generator | int = 0, swap: bool = True):
+    def __init__(
+        self,
+        layout: Layout,
+        n_agents: int,
+        rng: np.random.Generator | int = 0,
+        swap: bool = True,
+        prefer_free: bool = False,
+    ):
         self.graph = plan_graph(layout)
         self.swap = swap
+        self.prefer_free = prefer_free
         self.n_agents = n_agents
         self.rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
         self.base = (self.rng.permutation(n_agents) / max(n_agents, 1)).tolist()
@@ -244,7 +267,9 @@ class PIBT:
         if len(set(cells)) < len(cells):
             nxt = _shared_cells_step(self, cells, goals, rotation, fixed, orders)
         else:
-            nxt = pibt_step(self.graph, cells, goals, self.priority, rotation, fixed, self.swap, orders)
+            nxt = pibt_step(
+                self.graph, cells, goals, self.priority, rotation, fixed, self.swap, orders, self.prefer_free
+            )
         if nxt is None:
             raise PlanError(
                 f"PIBT: the constraints on agents {sorted(fixed or {})} leave no conflict-free step"
@@ -280,6 +305,7 @@ def _shared_cells_step(
         sub_fixed,
         fleet.swap,
         None if orders is None else [orders[i] for i in keep],
+        fleet.prefer_free,
     )
     if step is None:
         return None
@@ -297,16 +323,19 @@ def pibt_solve(
     time_limit: float = 10.0,
     rng: np.random.Generator | int = 0,
     swap: bool = True,
+    prefer_free: bool = True,
 ) -> PlanResult:
     """Run PIBT until every agent has visited its goals in order and all stand on their last goal.
 
     An agent heads for its next unvisited goal; after its last one it keeps heading there (and may
     be pushed off and come back). Fails cleanly when ``max_steps`` or ``time_limit`` runs out.
+    ``prefer_free``: the free-cell tie-break of :func:`pibt_step` (fewer agents pushed about,
+    fewer knocked off their goals).
     """
     begin = time.perf_counter()
     starts, goals = check_instance(layout, starts, goal_seqs)
     n = len(starts)
-    planner = PIBT(layout, n, rng, swap)
+    planner = PIBT(layout, n, rng, swap, prefer_free)
     finals = [seq[-1] if seq else s for seq, s in zip(goals, starts, strict=True)]
     pointer = [0] * n
     cells = list(starts)

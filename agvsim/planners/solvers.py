@@ -45,6 +45,8 @@ class Solver:
     """Largest fleet it is meant for (``None``: any)."""
     complete: bool = False
     """Finds a plan whenever one exists, given time."""
+    anytime: bool = False
+    """Goes on improving its plan until the time limit, so its plans depend on the machine's speed."""
 
 
 def _prioritised(layout: Layout, starts, goal_seqs: Sequence[Sequence[int]], *, time_limit: float, seed: int):
@@ -60,7 +62,7 @@ def _pibt(layout: Layout, starts, goal_seqs: Sequence[Sequence[int]], *, time_li
 
 
 def _lacam(layout: Layout, starts, goal_seqs: Sequence[Sequence[int]], *, time_limit: float, seed: int):
-    return lacam(layout, starts, goal_seqs, time_limit=time_limit, rng=seed)
+    return lacam(layout, starts, goal_seqs, time_limit=time_limit, rng=seed, prefer_free=True, anytime=True)
 
 
 def _lns(layout: Layout, starts, goal_seqs: Sequence[Sequence[int]], *, time_limit: float, seed: int):
@@ -79,9 +81,19 @@ SOLVERS: dict[str, Solver] = {
         ),
         Solver("pbs", _pbs, "priority-based search: searches the priority order; short plans, incomplete"),
         Solver("pibt", _pibt, "PIBT steps until every agent is home; fastest, for big fleets, incomplete"),
-        Solver("lacam", _lacam, "LaCAM: complete search over PIBT steps; dense instances", complete=True),
         Solver(
-            "lns", _lns, "best first plan (prioritised, LaCAM), then LNS improvement until the time limit"
+            "lacam",
+            _lacam,
+            "LaCAM*: complete search over PIBT steps, refined until the time limit; dense instances",
+            complete=True,
+            anytime=True,
+        ),
+        Solver(
+            "lns",
+            _lns,
+            "LaCAM's first plan (or a cheaper prioritised one), then LNS improvement until the time limit; "
+            "big fleets",
+            anytime=True,
         ),
         Solver("cbs", _cbs, "conflict-based search: optimal sum of costs, small fleets", 10, complete=True),
     )

@@ -15,7 +15,6 @@ from agvsim.planners import (
     PlanError,
     cbs,
     fits,
-    lacam,
     lower_bound,
     pbs,
     pibt_solve,
@@ -68,7 +67,6 @@ def test_the_registry_gives_the_plans_of_the_solvers_own_functions():
         "prioritised": prioritised_plan(lay, starts, goals, time_limit=5.0, rng=np.random.default_rng(3)),
         "pbs": pbs(lay, starts, goals, time_limit=5.0),
         "pibt": pibt_solve(lay, starts, goals, time_limit=5.0, rng=3),
-        "lacam": lacam(lay, starts, goals, time_limit=5.0, rng=3),
         "cbs": cbs(lay, starts, goals, time_limit=5.0),
     }
     for name, result in own.items():
