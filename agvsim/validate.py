@@ -25,6 +25,14 @@ length, waits, turns, delivery time (the grid's estimate beside the time measure
 contacts by kind, minimum clearance, safety stops, deadlocks, macro-step timeouts and the
 distribution of move durations, each with its difference from the grid world, and a verdict
 line against :class:`Thresholds`.
+
+With ``timing`` (a calibrated table, :mod:`agvsim.timing`, written by ``agvsim calibrate``) the
+grid rungs take their timing from physics' measured moves: the ``grid`` rung its step and turn
+time (so its clock and throughput per hour), ``async-grid`` its tick and move durations. The
+report then says how well each grid world's throughput predicts each physics rung's
+(:func:`timing_summary`). With ``executor="ray"`` the jobs go to a Ray cluster
+(:class:`agvsim.rl.executors.RayExecutor`; ``address``, or a Ray started here), and the merged
+report is the same as the process pool's.
 """
 
 from __future__ import annotations
@@ -34,6 +42,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 
@@ -70,6 +79,8 @@ COMPARED = ("async", "planar")
 """The wheeled and the planar rung whose episodes the report compares when both ran."""
 BATCHED_RUNGS = tuple(rung for rung, (world, _) in LADDER.items() if world_entry(world).batched)
 """Rungs played in one batched world (one job each, every episode at once)."""
+TIMED_RUNGS = ("grid", "async-grid")
+"""Rungs a calibrated timing table times (``--timing``): the grid worlds, which model physics."""
 NOISE_RUNGS = ("sensor-noise", "actuator-noise", "variation")
 """Rungs that add :mod:`agvsim.physics.fidelity` noise (``agvsim.physics.fidelity.RUNGS``, by the
 same names) on top of ``async-reserve``."""
@@ -119,12 +130,23 @@ class Timeline(Hook):
         }
 
 
-def build_world(rung: str, layout, config: GridConfig, episodes: int, seed: int, physics=None):
+def build_world(
+    rung: str, layout, config: GridConfig, episodes: int, seed: int, physics=None, timing: str | None = None
+):
     """The world of ``rung`` (:data:`LADDER`; a batched world: ``episodes`` envs at once;
-    physics: one env, with ``physics`` or the default config, plus the rung's noise seeded by ``seed``)."""
+    physics: one env, with ``physics`` or the default config, plus the rung's noise seeded by
+    ``seed``). A ``timing`` table (a file) times the grid rungs (:data:`TIMED_RUNGS`)."""
     if rung not in LADDER:
         raise ValueError(f"unknown rung {rung!r}: expected one of {', '.join(ALL_RUNGS)}")
     world, parameters = LADDER[rung]
+    if timing is not None and rung in TIMED_RUNGS:
+        from .timing import load_table
+
+        config = load_table(timing).grid_config(config)
+        if rung == "async-grid":
+            from .grid.asynchronous import AsyncGridConfig
+
+            parameters = {**parameters, "timing": AsyncGridConfig(table=timing)}
     if world_entry(world).physical:
         from .physics.config import PhysicsConfig
 
@@ -154,7 +176,7 @@ def rung_job(job: dict) -> dict:
     )
     act = layered(act, job, config, job["rung"])
     first = job.get("first", 0)
-    world = build_world(job["rung"], layout, config, job["episodes"], job["seed"])
+    world = build_world(job["rung"], layout, config, job["episodes"], job["seed"], timing=job.get("timing"))
     timeline = Timeline()
     hooks: list[Hook] = [timeline]
     moves = None
@@ -384,16 +406,77 @@ class ValidateConfig:
     """Execute the actor through ADGs of rolled-out plans (``adg``, :mod:`agvsim.execution.rolled`), every rung."""
     execution_window: int | None = None
     """Steps rolled out per plan with ``execution`` (None: :data:`agvsim.execution.rolled.WINDOW`)."""
+    timing: str | None = None
+    """A calibrated timing table (``agvsim calibrate``) for the grid rungs (:data:`TIMED_RUNGS`)."""
+    executor: Literal["local", "ray"] = "local"
+    """Where the jobs run: ``local`` (a pool of ``workers`` processes) or ``ray``."""
+    address: str | None = None
+    """The Ray cluster (``host:port``, ``ray://host:port`` or ``auto``) with ``executor="ray"``;
+    None starts a Ray of ``workers`` CPUs here."""
     thresholds: Thresholds = field(default_factory=Thresholds)
 
     def __post_init__(self):
         check(self)
 
 
+def timing_summary(summaries: dict[str, dict[str, float]], table: str) -> dict:
+    """How well the timed grid rungs' throughput predicts each physics rung's: per grid rung run,
+    its throughput and, per physics rung, the relative error ``grid / physics - 1``."""
+    from .timing import load_table
+
+    physics = [rung for rung in summaries if rung not in BATCHED_RUNGS]
+    out: dict = {"table": table, "agv_model": load_table(table).agv_model, "predictions": {}}
+    for rung in TIMED_RUNGS:
+        if rung in summaries:
+            predicted = summaries[rung]["throughput"]
+            out["predictions"][rung] = {
+                "throughput": predicted,
+                "error": {
+                    p: predicted / summaries[p]["throughput"] - 1.0
+                    for p in physics
+                    if summaries[p]["throughput"] > 0
+                },
+            }
+    return out
+
+
+def timing_markdown(timing: dict) -> list[str]:
+    """Report lines of :func:`timing_summary`."""
+    lines = [
+        f"## Calibrated timing ({timing['table']}, {timing['agv_model']} AGV model)",
+        "",
+        "Throughput each grid world predicts against each physics rung's (tasks/hour; error: grid / physics - 1).",
+        "",
+    ]
+    for rung, row in timing["predictions"].items():
+        errors = ", ".join(f"{p} {100 * e:+.1f} %" for p, e in row["error"].items()) or "no physics rung"
+        lines.append(f"- **{rung}**: {row['throughput']:.0f} tasks/hour; {errors}")
+    return lines
+
+
+def validation_executor(cfg: ValidateConfig):
+    """The executor of ``cfg``'s jobs; with Ray, an ``address`` that does not answer is one
+    ValueError line (before any report folder exists)."""
+    from .rl.executors import make_executor, ray_answers
+
+    if cfg.executor == "local":
+        if cfg.address is not None:
+            raise ValueError("--address needs --executor ray")
+        return make_executor("local", cfg.workers)
+    if cfg.address is not None:
+        ray_answers(cfg.address, "--address")
+    try:
+        return make_executor("ray", cfg.workers, cfg.address)
+    except (ConnectionError, RuntimeError, ValueError) as err:
+        from .typed import one_line
+
+        where = f"--address {cfg.address}" if cfg.address else "--executor ray"
+        raise ValueError(f"{where}: cannot start or join a Ray cluster: {one_line(str(err))}") from None
+
+
 def run_validation(cfg: ValidateConfig) -> dict:
     """Play every rung, summarise, judge and write the report; returns everything in the JSON."""
     from .actors import resolve_actor
-    from .rl.executors import make_executor
 
     for rung in cfg.rungs:
         if rung not in ALL_RUNGS:
@@ -406,6 +489,10 @@ def run_validation(cfg: ValidateConfig) -> dict:
         from .execution.rolled import check_execution
 
         check_execution(cfg.execution, cfg.execution_window)  # before the report folder exists
+    if cfg.timing is not None:
+        from .timing import load_table
+
+        load_table(cfg.timing)  # a bad table fails here, before any process starts
     rungs = ("grid", *[r for r in ALL_RUNGS if r in cfg.rungs and r != "grid"])
     out = check_writable(Path(cfg.out_dir) / report_name(cfg), "--out-dir", folder=True)
     actor, layout, config = resolve_actor(  # a checkpoint is read here, once per process
@@ -433,10 +520,16 @@ def run_validation(cfg: ValidateConfig) -> dict:
     }
     if cfg.execution is not None:  # only then: today's jobs and reports stay as they were
         common |= {"execution": cfg.execution, "execution_window": cfg.execution_window}
+    if cfg.timing is not None:  # absolute: a Ray worker's working directory is its own
+        common["timing"] = str(Path(cfg.timing).resolve())
     if all(rung in rungs for rung in COMPARED):
         common["compare"] = True
     jobs = plan_jobs(common, rungs, chunk_size(cfg.episodes, cfg.workers, cfg.chunk))
-    results = merge_chunks(make_executor("local", cfg.workers).map(rung_job, jobs), rungs)
+    executor = validation_executor(cfg)
+    try:
+        results = merge_chunks(executor.map(rung_job, jobs), rungs)
+    finally:
+        getattr(executor, "shutdown", lambda: None)()
     summaries = {r["rung"]: rung_summary(r) for r in results}
     grid = summaries["grid"]
     verdicts = {rung: verdict(s, grid, cfg.thresholds) for rung, s in summaries.items() if rung != "grid"}
@@ -463,6 +556,8 @@ def run_validation(cfg: ValidateConfig) -> dict:
             for r in results
         },
     }
+    if cfg.timing is not None:
+        report["timing"] = timing_summary(summaries, cfg.timing)
     if "compare" in common:
         from .physics.comparison import compare_models
 
@@ -558,6 +653,8 @@ def markdown(report: dict) -> str:
 
         lines += ["", *comparison_markdown(report["planar_vs_wheeled"], *COMPARED)]
         lines.pop()  # the verdicts' blank line follows
+    if "timing" in report:
+        lines += ["", *timing_markdown(report["timing"])]
     lines += ["", "## Verdicts", ""]
     lines += [f"- **{rung}**: {report['rungs'][rung]['verdict']}" for rung in rungs if rung != "grid"]
     lines += ["", "![move durations](move_durations.png)", ""]
@@ -595,4 +692,5 @@ __all__: Sequence[str] = (
     "merge_chunks",
     "plan_jobs",
     "run_validation",
+    "timing_summary",
 )

@@ -23,7 +23,7 @@ from .lorr import lorr_run
 from .planning import bench_plan, best, compare, plan
 from .results import results
 from .signals import Terminated, terminate_as_interrupt
-from .validation import validate
+from .validation import calibrate, validate
 from .video import bench_render, render
 from .world import bench_grid, bench_physics, layout_save, layout_show, rollout
 
@@ -38,6 +38,7 @@ COMMANDS: dict[str, dict[str, Callable] | Callable] = {
     "best": best,
     "compare": compare,
     "validate": validate,
+    "calibrate": calibrate,
     "results": results,
     "lorr": {"run": lorr_run},
     "bench": {

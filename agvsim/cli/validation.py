@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Literal
 
 from .args import LAYOUT, N_AGVS, UsageError, one_actor, positive
 from .output import print_json
@@ -26,6 +27,9 @@ def validate(
     execution: str | None = None,
     execution_window: int | None = None,
     video: bool = True,
+    timing: Path | None = None,
+    executor: Literal["local", "ray"] = "local",
+    address: str | None = None,
     max_agv_contacts: float = 0.0,
     max_shelf_contacts: float = 0.0,
     max_deadlocks: float = 0.0,
@@ -62,6 +66,14 @@ def validate(
             rolled out in the grid (agvsim.execution.rolled), every rung.
         execution_window: Steps rolled out per plan with --execution adg (default 8; >= 1).
         video: Also film one episode of the highest asynchronous rung, grid cells beside physics.
+        timing: A calibrated timing table (agvsim calibrate; assets/timing/wheeled.toml or
+            planar.toml): the grid rung's step and turn time and the async-grid rung's move
+            durations come from it, and the report gives each grid world's throughput error
+            against each physics rung.
+        executor: Where the jobs run: local (a pool of --workers processes) or ray (a Ray
+            cluster: the same report).
+        address: The Ray cluster with --executor ray (host:port, ray://host:port or auto;
+            default: start a Ray of --workers CPUs here).
         max_agv_contacts: Most AGV-AGV contact ticks per episode for a rung to transfer.
         max_shelf_contacts: Most AGV-shelf contact ticks per episode for a rung to transfer.
         max_deadlocks: Most deadlocks per episode for a rung to transfer.
@@ -96,6 +108,9 @@ def validate(
         execution=execution,
         execution_window=execution_window,
         video=video,
+        timing=None if timing is None else str(timing),
+        executor=executor,
+        address=address,
         thresholds=Thresholds(max_agv_contacts, max_shelf_contacts, max_deadlocks, completion_points),
     )
     report = run_validation(cfg)
@@ -104,3 +119,61 @@ def validate(
         return
     print(f"report in {report['out']}/\n")
     print(Path(report["out"], "report.md").read_text(), end="")
+
+
+def calibrate(
+    agv_model: Literal["wheeled", "planar"] = "wheeled",
+    out: Path | None = None,
+    policy: str = "shortest-path",
+    layout: str = LAYOUT,
+    n_agvs: int = N_AGVS,
+    episodes: int = 8,
+    seed: int = 0,
+    tick: float = 0.5,
+    workers: int = 2,
+    json: bool = False,
+) -> None:
+    """Measure move durations in asynchronous physics and write a fitted timing table.
+
+    Plays --episodes seeded episodes of --policy with the AGV model (validation's async rung for
+    wheeled, planar for planar), logs every move's kind (straight, quarter turn, half turn,
+    wait) and duration, and writes the table the grid worlds take with validate --timing or
+    timing.table in a training config (agvsim.timing): per kind a whole number of ticks plus a
+    geometric tail with the measured mean, and the grid's step and quarter-turn time.
+
+    Args:
+        agv_model: wheeled (differential drive on wheel contacts) or planar.
+        out: The table to write (default: assets/timing/AGV_MODEL.toml).
+        policy: The actor whose moves are measured.
+        layout: Preset name or layout file.
+        n_agvs: AGVs.
+        episodes: Seeded episodes played (episode k is episode k of --seed).
+        seed: Seed of the task sets and the actor.
+        tick: Seconds per tick of the asynchronous grid (> 0; finer: closer durations, more steps).
+        workers: Processes playing chunks of episodes at once (the same table for any number).
+        json: Print the table as JSON instead of its TOML.
+    """
+    from dataclasses import asdict
+
+    from ..calibrate import CalibrateConfig
+    from ..calibrate import calibrate as run_calibration
+
+    positive(episodes=episodes, n_agvs=n_agvs, workers=workers, tick=tick)
+    out = out or Path("assets/timing") / f"{agv_model}.toml"
+    cfg = CalibrateConfig(
+        agv_model=agv_model,
+        out=str(out),
+        policy=policy,
+        layout=str(layout),
+        n_agvs=int(n_agvs),
+        episodes=episodes,
+        seed=seed,
+        tick_s=tick,
+        workers=workers,
+    )
+    table = run_calibration(cfg)
+    if json:
+        print_json(asdict(table))
+        return
+    print(f"timing table in {out}\n")
+    print(out.read_text(), end="")

@@ -20,6 +20,13 @@ grid, at grid speed, so a policy can be trained (or fine-tuned) on them:
   it left until its move ends and the cell it drives into from the start (the observation's
   occupancy, like ``AsyncConfig.claims_occupy``), so nobody follows into a cell being left.
   Several AGVs starting into one free cell: the grid's priority rule picks one.
+- **A calibrated table.** With ``table`` (a :class:`~agvsim.timing.TimingTable` file written
+  by ``agvsim calibrate``, e.g. ``assets/timing/wheeled.toml``) the durations are physics':
+  a tick is the table's ``tick_s`` seconds and each kind of move (straight, quarter turn, half
+  turn, wait) takes its fitted ticks plus its own geometric tail. ``t`` then counts grid steps
+  of simulated time (ticks x ``tick_s`` / the grid's step time), as in asynchronous physics, so
+  task releases and deadlocks keep their meaning in time; :meth:`AsyncGridCore.clock` gives the
+  seconds. Without it, a tick is one grid step and the four settings below apply.
 - **Sensing noise.** Each direction of each AGV's rangefinder reads "blocked" with probability
   ``blocked_noise`` at every observation (a false echo): the observation shows it blocked and the
   mask forbids the move, as in physics, where masks come from what the sensors see.
@@ -37,6 +44,7 @@ import numpy as np
 from ..layout import Layout
 from ..moves import QUARTER_TURNS, Move
 from ..seeding import EnvGenerators
+from ..timing import TimingTable, load_table
 from ..typed import check, setting
 from ..worlds import StepResult
 from .config import GridConfig
@@ -45,6 +53,7 @@ from .lifecycle import IDLE
 
 _WAIT = int(Move.WAIT)
 _QUARTER_TURNS = QUARTER_TURNS.reshape(-1)
+_EPS = 1e-9
 
 
 @dataclass(frozen=True)
@@ -68,6 +77,11 @@ class AsyncGridConfig:
     deadlock_steps: int = setting(20, ge=1)
     """An AGV on duty with decisions left that has not changed cell for this many ticks is
     deadlocked (physics: 20 s)."""
+    table: str | None = None
+    """A calibrated timing table (``agvsim calibrate``; ``assets/timing/wheeled.toml`` or
+    ``planar.toml``): its tick and per-kind move durations replace ``straight_steps``,
+    ``turn_steps``, ``jitter`` and ``wait_steps`` (module docstring). Relative paths are read
+    from the working directory."""
 
     def __post_init__(self) -> None:
         check(self)
@@ -93,6 +107,12 @@ class AsyncGridCore(GridCore):
     ):
         super().__init__(layout, config, n_envs)
         self.timing = timing or AsyncGridConfig()
+        self.table: TimingTable | None = None if self.timing.table is None else load_table(self.timing.table)
+        """The calibrated timing table, or None (the ``timing`` settings' whole ticks)."""
+        self.tick_s = self.step_time if self.table is None else self.table.tick_s
+        """Seconds per tick: the grid's step time, or the table's tick."""
+        self.ticks = np.zeros(n_envs, dtype=np.int64)
+        """``[E]`` ticks since each env's episode began (``t`` without a table)."""
         shape = self.pos.shape
         self.ready = np.ones(shape, dtype=bool)
         """``[E, N]`` AGVs whose next action :meth:`step` uses (their move has ended)."""
@@ -120,6 +140,7 @@ class AsyncGridCore(GridCore):
             if replicate:
                 self.timing_rng.copy(idx[0], idx[1:].tolist())
         out = super().reset(seed=seed, envs=envs, replicate=replicate, first_episode=first_episode)
+        self.ticks[envs] = 0
         self.ready[envs] = True
         self.decisions[envs] = 0
         self.ends_at[envs] = 0
@@ -136,7 +157,7 @@ class AsyncGridCore(GridCore):
         running = ~self.ended[:, None]
         start = self.ready & running
         self._begin(start, np.where(self.frozen, _WAIT, a))
-        now = self.t[:, None] + 1
+        now = self.ticks[:, None] + 1
         self._ending = self._active & running & (self.ends_at <= now)
         self._active &= ~self._ending
         self._acting = self._ending
@@ -174,32 +195,57 @@ class AsyncGridCore(GridCore):
         refused |= moving & claimed  # nobody enters a cell held by an AGV that is leaving it
         drives = moving & ~refused
         self.occupant[(dest + self._cell_offset)[drives]] = self._agent_id[drives]
-        ticks = np.full(a.shape, self.timing.wait_steps, dtype=np.int64)
         turns = _QUARTER_TURNS[self.last_dir * len(Move) + a]
-        ticks[drives] = self.timing.straight_steps + self.timing.turn_steps * turns[drives]
-        if self.timing.jitter > 0:
-            ticks += drives * self._extra_ticks(drives.any(axis=1))
+        if self.table is None:
+            ticks = np.full(a.shape, self.timing.wait_steps, dtype=np.int64)
+            ticks[drives] = self.timing.straight_steps + self.timing.turn_steps * turns[drives]
+            if self.timing.jitter > 0:
+                ticks += drives * self._extra_ticks(drives.any(axis=1), self.timing.jitter)
+        else:
+            ticks = self._table_ticks(start, drives, turns)
         self._chosen[start], self._dest[start] = a[start], np.where(drives, dest, self.pos)[start]
         self._static_hit[start], self._refused[start] = static_hit[start], refused[start]
-        self.ends_at[start] = (self.t[:, None] + ticks)[start]
+        self.ends_at[start] = (self.ticks[:, None] + ticks)[start]
         self._active |= start
         self.decisions += start & ~self.frozen
 
-    def _extra_ticks(self, envs: np.ndarray) -> np.ndarray:
-        """``[E, N]`` geometric extra ticks (failures before the first success) for the ``envs``
-        where a move starts, each drawn from that env's generator only (0 elsewhere): an env's
-        durations must not depend on what the other envs of its batch do (the seed rule)."""
-        p = 1.0 - self.timing.jitter
+    def _table_ticks(self, start: np.ndarray, drives: np.ndarray, turns: np.ndarray) -> np.ndarray:
+        """``[E, N]`` ticks of the moves starting (mask ``start``) from the calibrated table: a
+        drive's kind is its quarter turns (0, 1, 2), anything else (a wait, a refused move) waits."""
+        moves = self.table.moves()  # straight, quarter, half, wait
+        kind = np.where(drives, turns, 3)
+        ticks = np.array([m.ticks for m in moves], dtype=np.int64)[kind]
+        tail = np.array([m.tail for m in moves])[kind]
+        return ticks + start * self._extra_ticks(start.any(axis=1), tail)
+
+    def _extra_ticks(self, envs: np.ndarray, tail) -> np.ndarray:
+        """``[E, N]`` geometric extra ticks (failures before the first success, each further
+        tick with probability ``tail``: a number, or ``[E, N]`` per AGV) for the ``envs`` where a
+        move starts, each drawn from that env's generator only (0 elsewhere): an env's durations
+        must not depend on what the other envs of its batch do (the seed rule)."""
+        per_agv = np.ndim(tail) > 0
+        p = 1.0 - (np.asarray(tail) if per_agv else float(tail))
         extra = np.zeros((self.n_envs, self.n_agvs), dtype=np.int64)
         generators = self.timing_rng.generators
         for e in np.flatnonzero(envs).tolist():
-            extra[e] = generators[e].geometric(p, self.n_agvs) - 1
+            extra[e] = generators[e].geometric(p[e] if per_agv else p, self.n_agvs) - 1
         return extra
 
     def _out_of_decisions(self) -> np.ndarray:
         return out_of_decisions(self.decisions, self._active, self.config.max_steps)
 
+    def clock(self) -> np.ndarray:
+        """``[E]`` seconds since each env's episode began: ticks x :attr:`tick_s`."""
+        return self.ticks.astype(np.float64) * self.tick_s
+
     # ------------------------------------------------------------------ GridCore hooks
+    def _advance_clock(self) -> None:
+        self.ticks += 1
+        if self.table is None:
+            self.t += 1
+        else:  # grid steps of simulated time, as asynchronous physics counts them
+            self.t[:] = np.floor(self.ticks * (self.tick_s / self.step_time) + _EPS).astype(np.int64)
+
     def _move(self, a: np.ndarray, waited: np.ndarray):
         end = self._ending
         new_pos = np.where(end, self._dest, self.pos)

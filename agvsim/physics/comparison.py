@@ -72,7 +72,8 @@ class MoveLog(Hook):
         }
 
 
-def _durations(log: Sequence[dict]) -> dict[str, list[float]]:
+def durations_by_kind(log: Sequence[dict]) -> dict[str, list[float]]:
+    """Every move's seconds by kind (:data:`MOVE_KINDS`) over the episodes of a :class:`MoveLog`."""
     by_kind: dict[str, list[float]] = {kind: [] for kind in MOVE_KINDS}
     for episode in log:
         for kind, seconds in episode["moves"]:
@@ -91,7 +92,7 @@ def _stats(values: list[float]) -> dict[str, float]:
 
 def compare_models(wheeled: dict, planar: dict) -> dict:
     """The comparison of two rung results (``episodes`` rows and ``moves`` logs, episode order)."""
-    w_moves, p_moves = _durations(wheeled["moves"]), _durations(planar["moves"])
+    w_moves, p_moves = durations_by_kind(wheeled["moves"]), durations_by_kind(planar["moves"])
     durations = {}
     for kind in MOVE_KINDS:
         w, p = _stats(w_moves[kind]), _stats(p_moves[kind])

@@ -9,6 +9,7 @@ started on the spot, so a user with a cluster spreads an experiment over many ma
 from __future__ import annotations
 
 import multiprocessing
+import socket
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any, Protocol
@@ -57,6 +58,22 @@ class RayExecutor:
     def shutdown(self) -> None:
         if self._started:
             self.ray.shutdown()
+
+
+def ray_answers(address: str, flag: str = "ray_address", timeout: float = 3.0) -> None:
+    """Refuse, in one ValueError line naming ``flag``, a Ray ``address`` (``host:port`` or
+    ``ray://host:port``) where nothing accepts a connection within ``timeout`` seconds: ``ray.init``
+    would wait far longer and fail with pages of log. ``auto`` (Ray finds its cluster) is left to Ray."""
+    if address == "auto":
+        return
+    host, sep, port = address.removeprefix("ray://").rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise ValueError(f"{flag} {address!r}: expected host:port, ray://host:port or auto")
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=timeout).close()
+    except OSError as err:
+        reason = err.strerror or str(err) or type(err).__name__
+        raise ValueError(f"{flag} {address}: no Ray cluster answers there ({reason})") from None
 
 
 def make_executor(kind: str, workers: int = 2, ray_address: str | None = None) -> Executor:
