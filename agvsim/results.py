@@ -45,7 +45,7 @@ CHECKPOINTS = Path("assets/checkpoints")
 """The shipped checkpoints: every ``*.pt`` file here is measured (``learned``, ``compare``)."""
 EVAL_SEED = 12345
 """Seed of the task sets a paper-observation checkpoint is measured on (README "Collision shield")."""
-EVAL_EPISODES = 20
+EVAL_EPISODES = 100
 SEED = 777
 """Seed of the fleet-scale policy's held-out task sets, fixed before any figure was looked at
 (training and ``--keep best`` use other seeds)."""
@@ -86,7 +86,7 @@ def _num(value: float, fmt: str) -> str:
 
 
 # ---------------------------------------------------------------------- learned routing
-def greedy_runs(
+def actor_runs(
     checkpoint: str | Path,
     actor: str,
     episodes: int,
@@ -96,11 +96,14 @@ def greedy_runs(
     steps: int | None = None,
     lifelong: bool | None = None,
 ) -> list[dict[str, float]]:
-    """Greedy metrics of ``episodes`` episodes of one of :data:`ACTORS` on a checkpoint's case.
+    """Metrics of ``episodes`` seeded episodes of one actor on a checkpoint's case.
 
-    The case is the checkpoint's own layout, fleet, episode length and mode, each moved where given
-    (only a local-observation checkpoint moves). Every actor is scored with the paper's reward (the
-    sign of straight-line progress) whatever shaping trained the checkpoint, so rows compare.
+    ``actor`` is one of :data:`PAPER_ACTORS`: the checkpoint greedy (``learned``), drawing from
+    its policy (``learned, sampled``), greedy behind the PIBT collision shield
+    (``learned+shield``), or a baseline actor by name. The case is the checkpoint's own layout,
+    fleet, episode length and mode, each moved where given (only a local-observation checkpoint
+    moves). Every actor is scored with the paper's reward (the sign of straight-line progress)
+    whatever shaping trained the checkpoint, so rows compare.
     """
     from .actors import make_actor
     from .execution.wrappers import wrapped
@@ -112,15 +115,20 @@ def greedy_runs(
     spec = resolve_run(checkpoint=checkpoint, **{k: v for k, v in moved.items() if v is not None})
     mode = {} if lifelong is None else {"lifelong": lifelong}
     grid = replace(spec.config, progress="euclidean", reward=RewardConfig(), **mode)
-    if actor.startswith("learned"):
-        cfg = replace(spec.actor.cfg, grid=grid)
-        shield = "pibt" if actor.endswith("shield") else None
-        wrap = (lambda act: wrapped(act, grid, "grid", shield=shield)) if shield else None
-        runs = evaluate_policy(
-            cfg, spec.actor.net, episodes, seed, layout=spec.layout, modes=("greedy",), wrap=wrap
-        )
-        return runs["greedy"]
-    return evaluate_actor(make_actor(actor, spec.layout, grid), spec.layout, grid, episodes, seed)
+    if not actor.startswith("learned"):
+        return evaluate_actor(make_actor(actor, spec.layout, grid), spec.layout, grid, episodes, seed)
+    cfg = replace(spec.actor.cfg, grid=grid)
+    shielded = actor.endswith("shield")
+    wrap = (lambda act: wrapped(act, grid, "grid", shield="pibt")) if shielded else None
+    how = "sampled" if actor.endswith("sampled") else "greedy"
+    return evaluate_policy(cfg, spec.actor.net, episodes, seed, layout=spec.layout, modes=(how,), wrap=wrap)[
+        how
+    ]
+
+
+PAPER_ACTORS = ("learned", "learned, sampled", "learned+shield", "pibt", "shortest-path")
+"""The rows of a paper-observation checkpoint's case (``agvsim evaluate``'s greedy and sampled
+columns, the greedy policy behind ``--shield pibt``, and two baselines)."""
 
 
 def summary_row(runs: Sequence[dict[str, float]], n_agvs: int, steps: int) -> dict[str, float]:
@@ -145,113 +153,114 @@ def shipped_checkpoints(folder: Path = CHECKPOINTS) -> list[Path]:
     return sorted(Path(folder).glob("*.pt"))
 
 
-def _case_rows(checkpoint: Path, episodes: int, seed: int, log: Log, **case) -> list[dict]:
+def _own_case_table(paths: Sequence[Path], episodes: int, lifelong: bool, log: Log) -> str:
+    """Each paper-observation checkpoint of ``paths`` on its own case, one row per actor."""
+    from .metrics import throughput
+    from .rl.evaluate import summarise_runs
     from .runspec import resolve_run
 
-    spec = resolve_run(checkpoint=checkpoint, **{k: v for k, v in case.items() if k != "lifelong"})
-    config = replace(spec.config, **({"lifelong": case["lifelong"]} if "lifelong" in case else {}))
+    shown = ("tasks_done", "waits", "conflicts", "reward", "success", "obstacle_hits")
+    shown = tuple(k for k in shown if not (lifelong and k == "success"))
+    formats = {"tasks_done": ".2f", "reward": ".0f", "success": ".2f"}
     rows = []
+    for path in paths:
+        config = resolve_run(checkpoint=path).config
+        for actor in PAPER_ACTORS:
+            begin = time.perf_counter()
+            runs = actor_runs(path, actor, episodes, EVAL_SEED)
+            means = summarise_runs(runs)
+            row = [f"`{path.stem}`", str(config.n_agvs), actor]
+            row += [_num(float(nan_mean([throughput(r) for r in runs])), ".0f")] if lifelong else []
+            rows.append(row + [_num(means[k], formats.get(k, ".1f")) for k in shown])
+            log(f"learned {path.stem} {actor}: {time.perf_counter() - begin:.1f} s")
+    head = ["checkpoint", "AGVs", "actor", *(["tasks per 1000 steps"] if lifelong else [])]
+    labels = {"tasks_done": "tasks done", "reward": "sum of rewards", "obstacle_hits": "obstacle hits"}
+    return markdown_table([*head, *(labels.get(k, k) for k in shown)], rows)
+
+
+def _fleet_rows(path: Path, episodes: int, log: Log, **case) -> dict[str, dict]:
+    """:func:`summary_row` of each of :data:`ACTORS` on one case of a local-observation checkpoint."""
+    rows = {}
     for actor in ACTORS:
         begin = time.perf_counter()
-        steps = case.get("max_steps", config.max_steps)
-        runs = greedy_runs(
-            checkpoint, actor, episodes, seed, case.get("layout"), case.get("n_agvs"), case.get("max_steps"),
-            case.get("lifelong"),
-        )  # fmt: skip
-        row = summary_row(runs, config.n_agvs, steps)
-        rows.append(row | {"actor": actor, "layout": spec.layout.name, "n_agvs": config.n_agvs})
-        rows[-1] |= {"steps": steps, "lifelong": config.lifelong}
-        log(f"learned {checkpoint.stem} {spec.layout.name} {config.n_agvs} AGVs {actor}: "
-            f"{time.perf_counter() - begin:.1f} s")  # fmt: skip
+        runs = actor_runs(path, actor, episodes, SEED, **case)
+        rows[actor] = summary_row(runs, case["n_agvs"], case["steps"])
+        log(
+            f"learned {path.stem} {case['layout']} {case['n_agvs']} AGVs {actor}: {time.perf_counter() - begin:.1f} s"
+        )
     return rows
 
 
-def _row_cells(row: dict, per_1000: bool = True) -> list[str]:
-    cells = [_num(row["tasks"], ".2f")]
-    cells += [_num(row["tasks_per_1000"], ".0f") if row["lifelong"] else "—"] if per_1000 else []
-    return cells + [
-        _num(row["reward"], ".0f"),
-        _num(row["success"], ".2f"),
-        _num(row["refused_per_agv_step"], ".4f"),
+def _fleet_tables(path: Path, quick: bool, log: Log) -> list[str]:
+    """A fleet-scale checkpoint, held out: lifelong on two warehouses, episode mode on ``paper``."""
+    episodes, steps = (1, 50) if quick else (2, 500)
+    cases = (("warehouse-10x10", 10),) if quick else tuple(
+        (lay, n) for lay in ("warehouse-10x10", HELDOUT) for n in (10, 50, 100, 200)
+    )  # fmt: skip
+    body = []
+    for lay, n in cases:
+        by = _fleet_rows(path, episodes, log, layout=lay, n_agvs=n, steps=steps, lifelong=True)
+        pibt = by["pibt"]["tasks_per_1000"]
+        body.append(
+            [f"`{lay}`", str(n), *(_num(by[a]["tasks_per_1000"], ".0f") for a in ACTORS)]
+            + [_pct(by["learned+shield"]["tasks_per_1000"] / pibt), _pct(by["learned"]["tasks_per_1000"] / pibt)]
+            + [f"{by['learned']['refused_per_agv_step']:.3f}, {by['shortest-path']['refused_per_agv_step']:.3f}"]
+        )  # fmt: skip
+    head = ("layout", "AGVs", "learned", "learned + shield", "PIBT", "shortest-path", "shielded / PIBT")
+    head += ("unshielded / PIBT", "refused per AGV-step: learned, shortest-path")
+    out = [
+        f"**`{path.stem}`, lifelong, held out** ({_plural(episodes, 'episode')} of {steps} steps per case, "
+        f"seed {SEED}; throughput in tasks per 1000 steps):\n",
+        markdown_table(head, body),
     ]
-
-
-ROW_HEAD = ("tasks done", "sum of rewards", "success", "refused moves per AGV-step")
-LIFELONG = "tasks per 1000 steps (lifelong)"
+    episodes = 2 if quick else 100
+    body = []
+    for n in (5,) if quick else (5, 10):
+        by = _fleet_rows(path, episodes, log, layout="paper", n_agvs=n, steps=50, lifelong=False)
+        for actor, row in by.items():
+            body.append([str(n), actor, _num(row["tasks"], ".2f"), _num(row["reward"], ".0f")])
+            body[-1] += [_num(row["success"], ".2f"), _num(row["refused_per_agv_step"], ".4f")]
+    out.append(
+        f"**`{path.stem}`, episode mode on `paper`** ({episodes} held-out task sets of seed {SEED}, 50 steps, "
+        "one task per AGV):\n"
+    )
+    head = ("AGVs", "actor", "tasks done", "sum of rewards", "success", "refused moves per AGV-step")
+    out.append(markdown_table(head, body))
+    return out
 
 
 def learned_markdown(quick: bool, log: Log, folder: Path = CHECKPOINTS) -> str:
     """``learned.md``: each shipped checkpoint beside PIBT and shortest-path (see the module docstring)."""
     from .runspec import resolve_run
 
-    episodes, held_episodes, paper_episodes = (2, 1, 2) if quick else (EVAL_EPISODES, 2, 100)
-    lifelong_cases = (("warehouse-10x10", 10),) if quick else tuple(
-        (lay, n) for lay in ("warehouse-10x10", HELDOUT) for n in (10, 50, 100, 200)
-    )  # fmt: skip
-    lifelong_steps = 50 if quick else 500
-    paper_fleets = (5,) if quick else (5, 10)
-    own, fleet = [], []
+    episodes = 2 if quick else EVAL_EPISODES
+    by_kind: dict[str, list[Path]] = {"episode": [], "lifelong": [], "local": []}
     for path in shipped_checkpoints(folder):
-        (fleet if resolve_run(checkpoint=path).config.obs == "local" else own).append(path)
+        config = resolve_run(checkpoint=path).config
+        by_kind["local" if config.obs == "local" else "lifelong" if config.lifelong else "episode"].append(
+            path
+        )
     parts = [
         caption(
             "learned",
             quick,
-            "greedy policies on seeded task sets, every actor scored with the paper's reward; refused moves "
-            "are conflicts and obstacle hits.",
+            "policies on seeded task sets, greedy unless said, every actor scored with the paper's reward.",
         )
     ]
-    rows = []
-    for path in own:
-        for row in _case_rows(path, episodes, EVAL_SEED, log):
-            mode = f"lifelong, {row['steps']} steps" if row["lifelong"] else f"episode, {row['steps']} steps"
-            rows.append([f"`{path.stem}`", f"{row['layout']}, {row['n_agvs']} AGVs, {mode}", row["actor"]])
-            rows[-1] += _row_cells(row)
-    if rows:
-        parts.append(
-            f"**The shipped paper-observation checkpoints on their own warehouse and fleet** "
-            f"({_plural(episodes, 'episode')} of seed {EVAL_SEED}; `agvsim evaluate --checkpoint F --episodes {episodes} --seed "
-            f"{EVAL_SEED} [--shield pibt]`, greedy column):\n"
-        )
-        parts.append(
-            markdown_table(("checkpoint", "case", "actor", ROW_HEAD[0], LIFELONG, *ROW_HEAD[1:]), rows)
-        )
-    for path in fleet:
-        table = {}
-        for lay, n in lifelong_cases:
-            case = {"layout": lay, "n_agvs": n, "max_steps": lifelong_steps, "lifelong": True}
-            table[(lay, n)] = {r["actor"]: r for r in _case_rows(path, held_episodes, SEED, log, **case)}
-        head = ("layout", "AGVs", "learned", "learned + shield", "PIBT", "shortest-path", "shielded / PIBT")
-        head += ("unshielded / PIBT", "refused per AGV-step: learned, shortest-path")
-        body = []
-        for (lay, n), by in table.items():
-            pibt = by["pibt"]["tasks_per_1000"]
-            body.append(
-                [f"`{lay}`", str(n)]
-                + [_num(by[a]["tasks_per_1000"], ".0f") for a in ACTORS]
-                + [
-                    _pct(by["learned+shield"]["tasks_per_1000"] / pibt),
-                    _pct(by["learned"]["tasks_per_1000"] / pibt),
-                ]
-                + [
-                    f"{by['learned']['refused_per_agv_step']:.3f}, {by['shortest-path']['refused_per_agv_step']:.3f}"
-                ]
+    for kind in ("episode", "lifelong"):
+        if by_kind[kind]:
+            steps = (
+                "50-step episodes, one task per AGV" if kind == "episode" else "lifelong, 100-step episodes"
             )
-        parts.append(
-            f"**`{path.stem}`, lifelong, held out** ({_plural(held_episodes, 'episode')} of {lifelong_steps} steps per "
-            f"case, seed {SEED}; throughput in tasks per 1000 steps):\n"
-        )
-        parts.append(markdown_table(head, body))
-        body = []
-        for n in paper_fleets:
-            case = {"layout": "paper", "n_agvs": n, "max_steps": 50, "lifelong": False}
-            for row in _case_rows(path, paper_episodes, SEED, log, **case):
-                body.append([str(n), row["actor"], *_row_cells(row, per_1000=False)])
-        parts.append(
-            f"**`{path.stem}`, episode mode on `paper`** ({paper_episodes} held-out task sets of seed {SEED}, "
-            "50 steps, one task per AGV):\n"
-        )
-        parts.append(markdown_table(("AGVs", "actor", *ROW_HEAD), body))
+            parts.append(
+                f"**The shipped paper-observation checkpoints, {steps}**, on their own warehouse (`paper`) and "
+                f"fleet ({_plural(episodes, 'task set')} of seed {EVAL_SEED}: `agvsim evaluate --checkpoint F "
+                f"--episodes {episodes} --seed {EVAL_SEED} [--shield pibt]`; waits, conflicts and obstacle hits "
+                "per episode):\n"
+            )
+            parts.append(_own_case_table(by_kind[kind], episodes, kind == "lifelong", log))
+    for path in by_kind["local"]:
+        parts += _fleet_tables(path, quick, log)
     return "\n".join(parts)
 
 

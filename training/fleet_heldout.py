@@ -19,7 +19,7 @@ import argparse
 import json
 import time
 
-from agvsim.results import ACTORS, HELDOUT, SEED, greedy_runs, summary_row
+from agvsim.results import ACTORS, HELDOUT, SEED, actor_runs, summary_row
 
 
 def main() -> None:
@@ -49,7 +49,7 @@ def main() -> None:
     for layout, n, steps, lifelong in cases:
         for actor in args.actors:
             start = time.perf_counter()
-            runs = greedy_runs(args.checkpoint, actor, episodes, SEED, layout, n, steps, lifelong)
+            runs = actor_runs(args.checkpoint, actor, episodes, SEED, layout, n, steps, lifelong)
             row = summary_row(runs, n, steps)
             row |= {"layout": layout, "n_agvs": n, "actor": actor, "steps": steps, "episodes": episodes}
             row["wall_s"] = time.perf_counter() - start
