@@ -135,6 +135,7 @@ METRICS: dict[str, Metric] = {
         Metric("energy", "energy (J)", ".0f", doc="physics: wheel torque times speed, integrated"),
         Metric("timeouts", "macro-step timeouts", ".0f", doc="physics: moves that did not settle in time"),
         Metric("min_clearance", "min clearance (m)", ".3f", doc="physics: least gap between two AGVs"),
+        Metric("min_box_gap", "min box gap (m)", ".3f", doc="physics: least gap between two chassis boxes"),
         Metric(
             "delivery_time_measured",
             "measured delivery time (s)",
@@ -210,6 +211,7 @@ PHYSICS_METRICS = (
     "energy",
     "timeouts",
     "min_clearance",
+    "min_box_gap",
     *(f"contacts_{kind}" for kind in _CONTACT_KINDS),
 )
 """What the physics world adds (``agvsim.physics.world.PHYSICAL_METRICS``)."""

@@ -7,9 +7,12 @@ until every AGV is settled on its target or the timeout passes. Poses are never 
 next macro-step starts from wherever the AGVs physically are.
 
 The per-block work is a fixed number of array operations whatever the number of AGVs. Contacts
-are sampled once per control tick (the bumper touch sensors tell cheaply whether any chassis
-touches anything; only then are contacts classified), so contact *times* in the report are
-multiples of the control period.
+are watched after *every* physics step, not once per control tick (a touch that begins and ends
+between two ticks is a contact too): the bumper touch sensors, whose zones enclose each chassis
+box, tell in one read whether any chassis touches anything, and only then are that step's
+contacts classified (:func:`~agvsim.physics.sim.contact_pairs`). A control tick counts as in
+contact of a kind when any of its steps was, so contact *times* in the report are multiples of
+the control period.
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ from .config import PhysicsConfig
 from .controller import GridActionController
 from .fidelity import Fidelity
 from .frames import xy_to_cell
+from .gaps import box_gaps
 from .index import CONTACT_KINDS, ModelIndex
 from .model import build_model, default_start_cells
 from .planar import planar_writer
@@ -45,7 +49,8 @@ class MacroReport:
     cells: np.ndarray
     """``[n]`` cells the AGV centres are in at the end (-1 off the grid)."""
     contact_ticks: np.ndarray
-    """``[n, len(CONTACT_KINDS)]`` control ticks with at least one contact of each kind."""
+    """``[n, len(CONTACT_KINDS)]`` control ticks with at least one contact of each kind in any of
+    their physics steps."""
     contact_time: np.ndarray
     """``[n, len(CONTACT_KINDS)]`` seconds in contact with each kind (ticks x control period)."""
     agv_pairs: tuple[tuple[int, int], ...]
@@ -57,6 +62,9 @@ class MacroReport:
     physics step (from the sensors' history buffers, not sampled per tick)."""
     min_clearance: float
     """Smallest centre distance between two AGVs minus two footprint radii, metres (inf for one AGV)."""
+    min_box_gap: float = np.inf
+    """Smallest gap between two AGV chassis boxes, box to box (:func:`~agvsim.physics.gaps.box_gaps`;
+    negative: overlapping), metres, over the control ticks; inf for one AGV."""
 
     @property
     def collided(self) -> np.ndarray:
@@ -88,6 +96,8 @@ class TickRun:
     """``[n]`` sum of ``|torque * wheel speed|`` over physics steps (times the timestep: joules)."""
     min_gap2: float
     """Smallest squared centre distance of two AGVs."""
+    min_box_gap: float = np.inf
+    """Smallest box-to-box gap of two AGVs."""
     xy: np.ndarray | None = None
     """``[2, n]`` rows x, y of :attr:`state` (its first two arrays are views of these rows)."""
 
@@ -153,19 +163,53 @@ class PhysicsDriver:
         self.fidelity = Fidelity(self.cfg, self.model, self.index)
         self._write_ctrl = self.fidelity.wrap_writer(self._write_ctrl)
         self._not_self = np.where(np.eye(n_agvs, dtype=bool), np.inf, 0.0)
+        self._touched = np.zeros((n_agvs, len(CONTACT_KINDS)), dtype=bool)  # in the tick under way
+        self._touched_pairs: set[tuple[int, int]] = set()
+        self._stepper.each = self._watch_contacts
         self.reset(cells, start_headings)
 
-    def _min_gap2(self, xy: np.ndarray) -> float:
-        """Smallest squared centre distance between two AGVs (inf for fewer than two).
+    def _watch_contacts(self) -> None:
+        """After every physics step: the contacts of each kind (and AGV pairs) of that step, added
+        to the tick under way; one bumper read when nothing touches."""
+        bumpers = self._bumpers if self._bumpers is not None else self.data.sensordata[self.index.bumper]
+        if np.count_nonzero(bumpers):
+            summary = contact_pairs(self.model, self.data, self.index)
+            self._touched |= summary.flags
+            if len(summary.agv_pairs):
+                self._touched_pairs.update(map(tuple, summary.agv_pairs.tolist()))
+
+    def _min_gap2(self, xy: np.ndarray, yaw: np.ndarray | None = None, run: TickRun | None = None) -> float:
+        """Smallest squared centre distance between two AGVs (inf for fewer than two); with ``yaw``
+        and ``run``, also lowers ``run.min_box_gap`` to the least box-to-box gap.
 
         ``xy`` is ``[2, n]``; both coordinates are differenced in one operation, then squared and
-        summed exactly as ``dx * dx + dy * dy``.
+        summed exactly as ``dx * dx + dy * dy``. A box gap is never below the circle gap (centre
+        distance less two footprint radii), so the boxes are measured only for the pairs whose
+        circle gap is below the least box gap so far: none on most ticks.
         """
         if self.n_agvs < 2:
             return np.inf
         diff = xy[:, :, None] - xy[:, None, :]
         diff *= diff
-        return float(np.minimum.reduce((diff[0] + diff[1] + self._not_self).reshape(-1)))
+        d2 = diff[0] + diff[1] + self._not_self
+        least = float(np.minimum.reduce(d2.reshape(-1)))
+        if run is not None:
+            reach = 2.0 * self.cfg.agv.footprint_radius
+            if np.sqrt(least) - reach < run.min_box_gap:
+                run.min_box_gap = min(run.min_box_gap, self._box_gap(d2, xy, yaw, run.min_box_gap, reach))
+        return least
+
+    def _box_gap(self, d2: np.ndarray, xy: np.ndarray, yaw: np.ndarray, best: float, reach: float) -> float:
+        """The least box-to-box gap among the pairs whose circle gap is below ``best`` (and the
+        closest pair by centres, which bounds it when ``best`` is inf)."""
+        i, j = np.unravel_index(np.argmin(d2), d2.shape)
+        half = (0.5 * self.cfg.agv.chassis_length, 0.5 * self.cfg.agv.chassis_width)
+        pts = xy.T
+        best = min(best, float(box_gaps(pts[[i]], yaw[[i]], pts[[j]], yaw[[j]], half)[0]))
+        a, b = np.nonzero(np.triu(d2 < (best + reach) ** 2, 1))
+        if len(a) == 0:
+            return best
+        return min(best, float(box_gaps(pts[a], yaw[a], pts[b], yaw[b], half).min()))
 
     @property
     def n_agvs(self) -> int:
@@ -252,7 +296,7 @@ class PhysicsDriver:
         """Start accumulating a stretch of control ticks from the state now."""
         xy, yaw, speed, yaw_rate = self._planar.read()
         n = self.n_agvs
-        return TickRun(
+        run = TickRun(
             t_start=self.data.time,
             state=(xy[0], xy[1], yaw, speed, yaw_rate),
             contact_ticks=np.zeros((n, len(CONTACT_KINDS)), dtype=np.int64),
@@ -260,9 +304,11 @@ class PhysicsDriver:
             pairs=set(),
             distance=np.zeros(n),
             work=np.zeros(n),
-            min_gap2=self._min_gap2(xy),
+            min_gap2=np.inf,
             xy=xy,
         )
+        run.min_gap2 = self._min_gap2(xy, yaw, run)
+        return run
 
     def control(self, run: TickRun) -> tuple[np.ndarray, np.ndarray]:
         """One controller update on the run's state: ``([n, 2] wheel speeds, settled [n])``."""
@@ -271,9 +317,10 @@ class PhysicsDriver:
 
     def advance(self, run: TickRun, wheels: np.ndarray) -> None:
         """Send ``wheels``, step physics for one control period and add it to ``run``."""
-        d, ix = self.data, self.index
         self._write_ctrl(wheels)
-        self._stepper.step(self.cfg.control_decimation)
+        touched = self._touched
+        touched[:] = False
+        self._stepper.step(self.cfg.control_decimation)  # contacts watched after every step
         samples = self._history.take(self._work_at)
         run.work += np.abs(samples[0] * samples[1]).sum(axis=(1, 2))
         pxy = run.xy if run.xy is not None else np.stack(run.state[:2])
@@ -283,13 +330,12 @@ class PhysicsDriver:
         step *= step
         run.distance += np.sqrt(step[0] + step[1])
         if self.n_agvs > 1:
-            run.min_gap2 = min(run.min_gap2, self._min_gap2(xy))
-        bumpers = self._bumpers if self._bumpers is not None else d.sensordata[ix.bumper]
-        if np.count_nonzero(bumpers):
-            summary = contact_pairs(self.model, d, ix)
-            run.contact_ticks += summary.flags
-            run.touching = summary.flags > 0
-            run.pairs.update(map(tuple, summary.agv_pairs.tolist()))
+            run.min_gap2 = min(run.min_gap2, self._min_gap2(xy, yaw, run))
+        if touched.any():
+            run.contact_ticks += touched
+            run.touching = touched.copy()
+            run.pairs.update(self._touched_pairs)
+            self._touched_pairs.clear()
         elif run.touching.any():
             run.touching[:] = False
 
@@ -309,4 +355,5 @@ class PhysicsDriver:
             distance=run.distance,
             energy=run.work * self.cfg.timestep,
             min_clearance=min_gap,
+            min_box_gap=run.min_box_gap,
         )

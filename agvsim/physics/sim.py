@@ -93,11 +93,21 @@ class CheckedStepper:
         self._qacc = data.qacc
         self._before = self._counts[_WATCHED_IDS].copy()
         self._seen = self._counts.tobytes()
+        self.each = None
+        """Called after every single physics step when set (the driver's contact watch), so what
+        is read there is read in every state the simulation passes through, not once per call."""
 
     def step(self, nstep: int) -> None:
-        """Advance ``nstep`` physics steps; raise :class:`PhysicsError` on divergence."""
+        """Advance ``nstep`` physics steps (one at a time when :attr:`each` is set: MuJoCo's own
+        ``nstep`` loop takes the very same steps); raise :class:`PhysicsError` on divergence."""
         t0 = self.data.time
-        mujoco.mj_step(self.model, self.data, nstep)
+        if self.each is None:
+            mujoco.mj_step(self.model, self.data, nstep)
+        else:
+            model, data, each = self.model, self.data, self.each
+            for _ in range(nstep):
+                mujoco.mj_step(model, data)
+                each()
         qacc = self._qacc
         if self._counts.tobytes() != self._seen:
             self._seen = self._counts.tobytes()

@@ -31,9 +31,14 @@ from .config import PhysicsConfig
 from .driver import MacroReport, PhysicsDriver
 from .index import CONTACT_KINDS
 
-PHYSICAL_METRICS = ("distance_driven", "sim_time", "energy", "timeouts", "min_clearance") + tuple(
-    f"contacts_{kind}" for kind in CONTACT_KINDS
-)
+PHYSICAL_METRICS = (
+    "distance_driven",
+    "sim_time",
+    "energy",
+    "timeouts",
+    "min_clearance",
+    "min_box_gap",
+) + tuple(f"contacts_{kind}" for kind in CONTACT_KINDS)
 """Episode metrics the physics world adds to the grid world's."""
 
 # Chassis directions (front, back, left, right) as world moves, for a chassis facing east (yaw 0);
@@ -100,6 +105,7 @@ class PhysicsCore(GridCore):
         for value in self.physical.values():
             value[:] = 0
         self.physical["min_clearance"][:] = np.inf
+        self.physical["min_box_gap"][:] = np.inf
         self._task_began[:] = 0.0  # the tasks taken at reset begin with the clock
         self.deliveries = []
         self.last_report = None
@@ -163,6 +169,7 @@ class PhysicsCore(GridCore):
         p["sim_time"] += report.time_s
         p["timeouts"] += ~report.settled
         p["min_clearance"] = np.minimum(p["min_clearance"], report.min_clearance)
+        p["min_box_gap"] = np.minimum(p["min_box_gap"], report.min_box_gap)
         for kind, k in self._kind.items():
             p[f"contacts_{kind}"] += report.contact_ticks[:, k]
 
@@ -201,7 +208,7 @@ class PhysicsCore(GridCore):
     def episode_metrics(self, envs=0) -> dict[str, np.ndarray]:
         out = super().episode_metrics(envs)
         for name, value in self.physical.items():
-            total = value.min() if name == "min_clearance" else value.sum()
+            total = value.min() if name in ("min_clearance", "min_box_gap") else value.sum()
             out[name] = np.array([total if name != "sim_time" else value.max()])
         measured = [d[3] for d in self.deliveries]
         out["delivery_time_measured"] = np.array([np.mean(measured) if measured else np.nan])
