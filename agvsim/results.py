@@ -20,7 +20,7 @@ each runnable alone (``--only PART``), each writing under the output folder (``r
 
 Seeds are constants of this module, fixed before the figures were looked at. Wall-clock columns
 (:data:`TIMING_LABELS`) depend on the machine; everything else is the same bit for bit on a rerun,
-except the rows of anytime solvers (:data:`ANYTIME`), which improve until their time limit. ``quick``
+except the rows of anytime solvers (``Solver.anytime``), which improve until their time limit. ``quick``
 runs every part small, in seconds, to test the command; its files say so in their first line.
 """
 
@@ -53,9 +53,6 @@ HELDOUT = "family:heldout:7"
 """The held-out family's warehouse (34 x 42 cells), never trained on, fixed before looking."""
 ACTORS = ("learned", "learned+shield", "pibt", "shortest-path")
 """The rows of each learned case: the checkpoint greedy, behind ``--shield pibt``, and two baselines."""
-ANYTIME = ("lns",)
-"""Solvers that keep improving until their time limit: their rows depend on the machine's speed,
-so the quick run leaves them out."""
 PLANNER_SECONDS = "seconds to the plan, mean (wall)"
 TIMING_LABELS = (
     PLANNER_SECONDS,
@@ -344,15 +341,18 @@ def planners_markdown(quick: bool, log: Log) -> str:
     from .planners.solvers import SOLVERS
 
     cases = QUICK_PLAN_CASES if quick else PLAN_CASES
-    solvers = [name for name in SOLVERS if not (quick and name in ANYTIME)]
+    anytime = [name for name, entry in SOLVERS.items() if entry.anytime]  # rows that depend on the machine
+    solvers = [name for name in SOLVERS if not (quick and name in anytime)]
     rows = [row for case in cases for row in plan_rows(case, solvers, log)]
     limits = sorted({c.time_limit for c in cases})
     about = (
         f"one-shot solvers (`agvsim plan --solver NAME`) on seeded instances, {' or '.join(f'{t:g}' for t in limits)} s "
         "each; a plan counts as solved when the independent plan checker accepts it. Lower bound: the sum of "
         "single-agent shortest paths through each goal sequence. "
-        + ", ".join(f"`{a}`" for a in ANYTIME)
-        + " improves until its time limit, so its row depends on the machine's speed; so do the seconds."
+        + " and ".join(f"`{a}`" for a in anytime)
+        + " improve until the time limit, so their rows depend on the machine's speed"
+        + (" (left out of the quick run)" if quick else "")
+        + "; so do the seconds."
     )
     head = ("instances", "solver", "solved", "sum of costs / lower bound, mean (max)", PLANNER_SECONDS)
     return caption("planners", quick, about) + "\n" + markdown_table(head, rows)

@@ -13,7 +13,6 @@ import pytest
 from agvsim.cli import main
 from agvsim.planners.solvers import SOLVERS
 from agvsim.results import (
-    ANYTIME,
     LADDERS,
     PARTS,
     TIMING_LABELS,
@@ -95,7 +94,7 @@ def test_planners_table_has_every_solver_on_every_case():
     [table] = tables(text)
     head, rows = table[0], table[1:]
     assert head[:3] == ["instances", "solver", "solved"]
-    assert {row[1] for row in rows} == set(SOLVERS) - set(ANYTIME)
+    assert {row[1] for row in rows} == {name for name, entry in SOLVERS.items() if not entry.anytime}
     for row in rows:
         solved, total = map(int, row[2].split("/"))
         assert solved == total  # small instances: every solver plans them
