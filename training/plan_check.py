@@ -1,8 +1,10 @@
-"""Issue checks for the classical planners: 50-agent plans against the lower bound, and planner speed.
+"""Issue checks for the classical planners: 50-agent plans against the lower bound, planner speed, and
+plans for 200 and 400 agents on the 63 x 161 MovingAI-style warehouse.
 
 Run from the repository root after `make install`:
     .venv/bin/python training/plan_check.py [--instances 20] [--time-limit 5] [--kind both] [--skip-speed]
         [--solver lns]
+    .venv/bin/python training/plan_check.py --scale [--solvers lacam,lns] [--time-limit 5] [--write-scen DIR]
 
 Part 1 draws seeded 50-agent instances on the paper warehouse, of two kinds: the project's task
 model (pick cell, nearest output point, parking cell; `task_instance`) and the one-shot MAPF
@@ -12,16 +14,27 @@ LNS) within the time limit,
 checked by the independent validator, and its sum of costs divided by the lower bound (sum of
 single-agent shortest paths). Part 2 times one PIBT step for 200 AGVs on two large generated
 warehouses and prioritised planning for 10 AGVs with one task each on the paper warehouse.
+
+`--scale` measures issue 19's table instead: random instances (distinct random starts and goals,
+`random_instance`) of 200 and 400 agents on the 63 x 161 warehouse (`mapf_warehouse`), on the
+held-out seeds `SCALE_SEEDS` (written down before any result was seen; the solvers were developed
+on seeds 0-2), each solver seeded with the instance's seed: solved share (every plan checked by
+the independent validator), sum of costs over the lower bound and seconds to the first plan,
+against the targets (at most 1.10x with 200 agents and 1.25x with 400, every instance solved,
+a first plan within twice LaCAM3's time). `--write-scen DIR` also writes the map and one MovingAI
+`.scen` file per seed, so that `agvsim plan` reproduces each row (the command is printed).
 """
 
 from __future__ import annotations
 
 import argparse
 import time
+from pathlib import Path
 
 import numpy as np
 
 from agvsim.layout import Layout, WarehouseConfig
+from agvsim.layout.mapf import mapf_warehouse, warehouse_map
 from agvsim.planners import (
     PIBT,
     SOLVERS,
@@ -70,6 +83,80 @@ def quality(
             + "\n",
             flush=True,
         )
+
+
+SCALE_SEEDS = (1901, 1902, 1903)
+"""Held-out seeds of the scale table, fixed before any result was seen (development used 0-2)."""
+
+SCALE_TARGETS = {200: 1.10, 400: 1.25}
+"""Issue 19: sum of costs over the lower bound, at most, within 5 s."""
+
+LACAM3 = {200: ((1.04, 1.06), (0.4, 0.7)), 400: ((1.12, 1.23), (1.3, 2.0))}
+"""LaCAM3 on the same kind of instances and machine, as issue 19 reports it: ratio range, first-plan seconds."""
+
+
+def scale(solvers: list[str], time_limit: float, write_scen: Path | None) -> None:
+    layout = mapf_warehouse()
+    graph = plan_graph(layout)
+    if write_scen is not None:
+        write_scen.mkdir(parents=True, exist_ok=True)
+        (write_scen / f"{layout.name}.map").write_text(warehouse_map())
+    for n in SCALE_TARGETS:
+        instances = {seed: random_instance(layout, n, np.random.default_rng(seed)) for seed in SCALE_SEEDS}
+        for seed, (starts, goals) in instances.items():
+            if write_scen is not None:
+                (write_scen / f"random-{n}-{seed}.scen").write_text(scen_text(layout, graph, starts, goals))
+        for solver in solvers:
+            ratios, firsts = [], []
+            for seed, (starts, goals) in instances.items():
+                bound = lower_bound(layout, starts, goals)  # computes every goal's distance field first
+                result = SOLVERS[solver].solve(layout, starts, goals, time_limit=time_limit, seed=seed)
+                if not result.solved:
+                    print(f"{n} agents, seed {seed}, {solver}: FAILED ({result.reason})", flush=True)
+                    continue
+                check = assert_valid(layout, starts, result.paths, goals=goals)
+                ratio = check.sum_of_costs / bound
+                first = result.stats.get("first_seconds", result.seconds)
+                ratios.append(ratio)
+                firsts.append(first)
+                print(
+                    f"{n} agents, seed {seed}, {solver}: sum of costs {check.sum_of_costs} / lower bound {bound} = "
+                    f"{ratio:.3f}, first plan at {first:.2f} s"
+                    + (f" ({result.stats['first_cost'] / bound:.3f})" if "first_cost" in result.stats else "")
+                    + f", {result.seconds:.2f} s in all",
+                    flush=True,
+                )
+                if write_scen is not None:
+                    print(
+                        f"    agvsim plan --solver {solver} --layout {write_scen / (layout.name + '.map')} "
+                        f"--scen {write_scen / f'random-{n}-{seed}.scen'} --wall-seconds {time_limit:g} "
+                        f"--seed {seed} --json"
+                    )
+            (lo, hi), (_, first_hi) = LACAM3[n]
+            r, f = np.array(ratios), np.array(firsts)
+            met = len(r) == len(SCALE_SEEDS) and r.max() <= SCALE_TARGETS[n] and f.max() <= 2 * first_hi
+            print(
+                f"== {n} agents, {solver}, {time_limit:g} s: solved {len(r)}/{len(SCALE_SEEDS)}"
+                + (
+                    f", ratio mean {r.mean():.3f} max {r.max():.3f}, first plan mean {f.mean():.2f} s max {f.max():.2f} s"
+                    if len(r)
+                    else ""
+                )
+                + f"; target <= {SCALE_TARGETS[n]:.2f}x, first plan <= {2 * first_hi:.1f} s "
+                f"(LaCAM3 {lo:.2f}-{hi:.2f}x): {'met' if met else 'NOT met'}\n",
+                flush=True,
+            )
+
+
+def scen_text(layout: Layout, graph, starts: list[int], goals: list[list[int]]) -> str:
+    """A MovingAI ``.scen`` file of single-goal agents (x = column, y = row; bucket 0)."""
+    w, h = layout.width, layout.height
+    lines = ["version 1"]
+    for s, (g,) in zip(starts, goals, strict=True):
+        lines.append(
+            f"0\t{layout.name}.map\t{w}\t{h}\t{s % w}\t{s // w}\t{g % w}\t{g // w}\t{graph.dist(g)[s]}"
+        )
+    return "\n".join(lines) + "\n"
 
 
 def speed() -> None:
@@ -129,7 +216,17 @@ def main() -> None:
     parser.add_argument("--skip-speed", action="store_true")
     parser.add_argument("--kind", choices=("task", "random", "both"), default="both")
     parser.add_argument("--solver", choices=tuple(SOLVERS), default="lns")
+    parser.add_argument("--scale", action="store_true", help="measure the 200/400-agent table instead")
+    parser.add_argument("--solvers", default="lacam,lns", help="comma-separated solvers of the scale table")
+    parser.add_argument("--write-scen", type=Path, help="folder for the scale table's map and .scen files")
     args = parser.parse_args()
+    if args.scale:
+        names = args.solvers.split(",")
+        unknown = [name for name in names if name not in SOLVERS]
+        if unknown:
+            parser.error(f"--solvers: unknown solver {unknown[0]!r}; expected some of {', '.join(SOLVERS)}")
+        scale(names, args.time_limit, args.write_scen)
+        return
     if not args.skip_speed:
         speed()
     kinds = ["task", "random"] if args.kind == "both" else [args.kind]

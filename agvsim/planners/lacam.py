@@ -68,6 +68,7 @@ def lacam(
     rng: np.random.Generator | int = 0,
     swap: bool = True,
     prefer_free: bool = False,
+    far_first: bool = False,
     anytime: bool = False,
     max_nodes: int | None = None,
 ) -> PlanResult:
@@ -76,6 +77,11 @@ def lacam(
     Unsolved means the time limit (or ``max_nodes``) passed before a first plan (``reason`` says
     so) or, rarely and only after an exhaustive search, that no plan exists. ``prefer_free`` is
     PIBT's tie-break towards cells nobody stands on (:func:`~agvsim.planners.pibt.pibt_step`).
+    ``far_first`` orders the agents' base priorities by how far they have to go, farthest first
+    (the seeded draw breaks ties), instead of by the draw alone: the agents that decide the
+    makespan go first, and plans get shorter (with 200 and 400 random agents on the 63 x 161
+    warehouse, both with ``prefer_free``: 1.45-1.54x the lower bound instead of 1.45-1.62x, and
+    1.83-1.95x instead of 2.00-2.06x, found sooner).
     With ``anytime`` the search refines the plan as LaCAM* until the time limit or ``max_nodes``
     configurations (see the module docstring); a node budget makes the result independent of the
     machine's speed. ``stats`` holds ``nodes`` (configurations generated) and, when solved,
@@ -92,6 +98,10 @@ def lacam(
     finals = [seq[-1] if seq else s for seq, s in zip(goals, starts, strict=True)]
     lengths = [len(seq) for seq in goals]
     base = (rng.permutation(n) / max(n, 1)).tolist()
+    if far_first:  # distance to go, then the draw; still distinct and below one
+        far = [graph.chain_cost(s, seq) for s, seq in zip(starts, goals, strict=True)]
+        top = max(far, default=0) + 2
+        base = [(far[i] + base[i]) / top for i in range(n)]
     # Moves left after each goal of a sequence (the chain of shortest distances between them).
     rest = [[graph.chain_cost(g, seq[k + 1 :]) for k, g in enumerate(seq)] for seq in goals]
     fields = [[graph.dist(g) for g in seq] for seq in goals]

@@ -128,10 +128,11 @@ def lns_plan(
 ) -> PlanResult:
     """One-shot planning: LaCAM's first plan or a cheaper prioritised one, then LNS until ``time_limit``.
 
-    LaCAM with PIBT's swap operation and free-cell tie-break comes first: it almost always solves,
+    LaCAM with PIBT's swap operation, its free-cell tie-break and the farthest agents first
+    (:func:`~agvsim.planners.lacam.lacam`) comes first: it almost always solves,
     and fast, so it may take the whole time limit and LNS always has a plan to start from when
     there is one. Prioritised planning then gets ``share`` of the time limit (at most what is
-    left) and seeds LNS instead if it is cheaper (short plans when it works; it fails on dense
+    left; nothing when LaCAM took longer than that) and seeds LNS instead if it is cheaper (short plans when it works; it fails on dense
     instances). LaCAM without the swap operation, once a third candidate, never gave the
     cheapest plan on the paper warehouse's task and random instances and is no longer tried.
     ``stats`` says which plan seeded LNS (``first``), what it cost (``first_cost``), when the
@@ -145,11 +146,16 @@ def lns_plan(
     rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
     # One generator per stage, so that how long one stage ran does not change what the next draws.
     pp_rng, swap_rng, _, lns_rng = rng.spawn(4)
-    first_try = lacam(layout, starts, goal_seqs, time_limit=time_limit, rng=swap_rng, prefer_free=True)
+    first_try = lacam(
+        layout, starts, goal_seqs, time_limit=time_limit, rng=swap_rng, prefer_free=True, far_first=True
+    )
     if not first_try.solved:
         return first_try
     first_seconds = _since(begin)
-    budget = max(0.0, min(time_limit * share, time_limit - first_seconds))
+    # Prioritised planning runs one space-time search per agent where LaCAM takes one PIBT step
+    # for all of them: when LaCAM alone took more than the share, prioritised cannot finish in it.
+    budget = time_limit * share if first_seconds <= time_limit * share else 0.0
+    budget = max(0.0, min(budget, time_limit - first_seconds))
     candidates: dict[str, PlanResult | None] = {"lacam-swap": first_try, "prioritised": None}
     if budget > 0:  # prioritised planning tries one order whatever its time limit
         candidates["prioritised"] = prioritised_plan(layout, starts, goal_seqs, time_limit=budget, rng=pp_rng)

@@ -62,7 +62,16 @@ def _pibt(layout: Layout, starts, goal_seqs: Sequence[Sequence[int]], *, time_li
 
 
 def _lacam(layout: Layout, starts, goal_seqs: Sequence[Sequence[int]], *, time_limit: float, seed: int):
-    return lacam(layout, starts, goal_seqs, time_limit=time_limit, rng=seed, prefer_free=True, anytime=True)
+    return lacam(
+        layout,
+        starts,
+        goal_seqs,
+        time_limit=time_limit,
+        rng=seed,
+        prefer_free=True,
+        far_first=True,
+        anytime=True,
+    )
 
 
 def _lns(layout: Layout, starts, goal_seqs: Sequence[Sequence[int]], *, time_limit: float, seed: int):
