@@ -108,10 +108,10 @@ def test_the_async_grid_takes_each_kind_of_move_as_long_as_the_table_says(tmp_pa
             move = allowed[0] if allowed else Move.WAIT
             if move in plan:
                 plan.remove(move)
-            start, pos, last = int(world.ticks[0]), int(world.pos[0, 0]), int(world.last_dir[0, 0])
+            start, last = int(world.ticks[0]), int(world.last_dir[0, 0])
             result = world.step(np.array([[int(move)]]))
             mask = result.mask
-            durations.append((move, last, pos, int(world.ends_at[0, 0]) - start))
+            durations.append((move, last, int(world.ends_at[0, 0]) - start))
         else:
             mask = world.step(np.array([[int(Move.WAIT)]])).mask
         if not plan or world.ended.all():
@@ -119,7 +119,7 @@ def test_the_async_grid_takes_each_kind_of_move_as_long_as_the_table_says(tmp_pa
     from agvsim.moves import QUARTER_TURNS
 
     expect = {0: 3, 1: 5, 2: 7}
-    for move, last, pos, ticks in durations:
+    for move, last, ticks in durations:
         if move == Move.WAIT:
             assert ticks == 2
         else:  # a move the mask allowed drives: its kind is its quarter turns from the last direction
