@@ -22,12 +22,14 @@ on seeds 0-2), each solver seeded with the instance's seed: solved share (every 
 the independent validator), sum of costs over the lower bound and seconds to the first plan,
 against the targets (at most 1.10x with 200 agents and 1.25x with 400, every instance solved,
 a first plan within twice LaCAM3's time). `--write-scen DIR` also writes the map and one MovingAI
-`.scen` file per seed, so that `agvsim plan` reproduces each row (the command is printed).
+`.scen` file per seed, so that `agvsim plan` reproduces each row (the command is printed);
+`--markdown FILE` writes the table that docs/planners-scale.md includes.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import time
 from pathlib import Path
 
@@ -95,7 +97,9 @@ LACAM3 = {200: ((1.04, 1.06), (0.4, 0.7)), 400: ((1.12, 1.23), (1.3, 2.0))}
 """LaCAM3 on the same kind of instances and machine, as issue 19 reports it: ratio range, first-plan seconds."""
 
 
-def scale(solvers: list[str], time_limit: float, write_scen: Path | None) -> None:
+def scale(solvers: list[str], time_limit: float, write_scen: Path | None, markdown: Path | None) -> None:
+    load = os.getloadavg()[0]
+    rows = []
     layout = mapf_warehouse()
     graph = plan_graph(layout)
     if write_scen is not None:
@@ -132,7 +136,7 @@ def scale(solvers: list[str], time_limit: float, write_scen: Path | None) -> Non
                         f"--scen {write_scen / f'random-{n}-{seed}.scen'} --wall-seconds {time_limit:g} "
                         f"--seed {seed} --json"
                     )
-            (lo, hi), (_, first_hi) = LACAM3[n]
+            (lo, hi), (first_lo, first_hi) = LACAM3[n]
             r, f = np.array(ratios), np.array(firsts)
             met = len(r) == len(SCALE_SEEDS) and r.max() <= SCALE_TARGETS[n] and f.max() <= 2 * first_hi
             print(
@@ -146,6 +150,30 @@ def scale(solvers: list[str], time_limit: float, write_scen: Path | None) -> Non
                 f"(LaCAM3 {lo:.2f}-{hi:.2f}x): {'met' if met else 'NOT met'}\n",
                 flush=True,
             )
+            rows.append(
+                f"| {n} | {solver} | {len(r)}/{len(SCALE_SEEDS)} | "
+                + (
+                    f"{r.mean():.2f} ({r.max():.2f}) | {f.mean():.2f} ({f.max():.2f}) | "
+                    if len(r)
+                    else "— | — | "
+                )
+                + f"{SCALE_TARGETS[n]:.2f}, {2 * first_hi:.1f} s | {lo:.2f}-{hi:.2f}, {first_lo:.1f}-{first_hi:.1f} s | "
+                f"{'yes' if met else '**no**'} |"
+            )
+    if markdown is not None:
+        loads = f"{load:.1f} at the start, {os.getloadavg()[0]:.1f} at the end"
+        markdown.parent.mkdir(parents=True, exist_ok=True)
+        markdown.write_text(
+            f"*Regenerate with `python training/plan_check.py --scale --solvers {','.join(solvers)} "
+            f"--time-limit {time_limit:g} --markdown {markdown}`: random instances on the 63 x 161 warehouse, "
+            f"held-out seeds {', '.join(map(str, SCALE_SEEDS))}, {time_limit:g} s each, on a 2-core machine "
+            f"shared with other work (load average {loads}); anytime solvers' ratios and every time depend "
+            "on it. Ratio: sum of costs over the lower bound (every plan checked by the independent "
+            "validator). LaCAM3: as issue 19 reports it (built from source, same kind of instances).*\n\n"
+            "| agents | solver | solved | sum of costs / lower bound, mean (max) | first plan, s, mean (max) "
+            "| target: ratio, first plan | LaCAM3: ratio, first plan | target met |\n"
+            "|---|---|---|---|---|---|---|---|\n" + "\n".join(rows) + "\n"
+        )
 
 
 def scen_text(layout: Layout, graph, starts: list[int], goals: list[list[int]]) -> str:
@@ -219,13 +247,16 @@ def main() -> None:
     parser.add_argument("--scale", action="store_true", help="measure the 200/400-agent table instead")
     parser.add_argument("--solvers", default="lacam,lns", help="comma-separated solvers of the scale table")
     parser.add_argument("--write-scen", type=Path, help="folder for the scale table's map and .scen files")
+    parser.add_argument(
+        "--markdown", type=Path, help="write the scale table here (renders/planners-scale/scale.md)"
+    )
     args = parser.parse_args()
     if args.scale:
         names = args.solvers.split(",")
         unknown = [name for name in names if name not in SOLVERS]
         if unknown:
             parser.error(f"--solvers: unknown solver {unknown[0]!r}; expected some of {', '.join(SOLVERS)}")
-        scale(names, args.time_limit, args.write_scen)
+        scale(names, args.time_limit, args.write_scen, args.markdown)
         return
     if not args.skip_speed:
         speed()

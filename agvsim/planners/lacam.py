@@ -105,6 +105,8 @@ def lacam(
     # Moves left after each goal of a sequence (the chain of shortest distances between them).
     rest = [[graph.chain_cost(g, seq[k + 1 :]) for k, g in enumerate(seq)] for seq in goals]
     fields = [[graph.dist(g) for g in seq] for seq in goals]
+    # The field of the cell each agent heads for, by how many goals it has visited.
+    goal_fields = [[*fields[i], graph.dist(finals[i])] for i in range(n)]
 
     def advance(cells: list[int], pointers: Sequence[int]) -> tuple[int, ...]:
         out = list(pointers)
@@ -218,6 +220,7 @@ def lacam(
             fixed=dict(constraint),
             swap=swap,
             prefer_free=prefer_free,
+            fields=[goal_fields[i][p] for i, p in enumerate(here.pointers)],
         )
         if nxt is None:
             continue

@@ -42,6 +42,7 @@ def pibt_step(
     swap: bool = True,
     orders: Sequence[Sequence[int]] | None = None,
     prefer_free: bool = False,
+    fields: Sequence[Sequence[int]] | None = None,
 ) -> list[int] | None:
     """Next cell of every agent after one PIBT step.
 
@@ -63,6 +64,8 @@ def pibt_step(
         prefer_free: between cells equally near its goal, an agent takes one nobody stands on
             before one it would have to push somebody out of (LaCAM3's tie-break: fewer pushes,
             fewer agents knocked off their goals); the seeded rotation breaks the remaining ties.
+        fields: each agent's distance field to its goal (``graph.dist(goals[i])``), when the
+            caller keeps them (LaCAM, whose goals rarely change, saves looking them up each step).
 
     Returns:
         The next cells, or ``None`` when ``fixed`` leaves no conflict-free step (without
@@ -70,7 +73,8 @@ def pibt_step(
     """
     n = len(cells)
     succ = graph.succ
-    fields = [graph.dist(g) for g in goals] if swap or orders is None else None  # orders need none
+    if fields is None and (swap or orders is None):  # orders alone need none
+        fields = [graph.dist(g) for g in goals]
     occupied = {c: i for i, c in enumerate(cells)}  # who stands on each cell now
     claimed: dict[int, int] = {}  # who goes to each cell next
     nxt = [-1] * n

@@ -394,7 +394,7 @@ def test_fifty_agents_with_one_task_each(paper, seed):
 def test_lns_plan_improves_the_cheapest_first_plan(paper):
     starts, goals = task_instance(paper, 10, np.random.default_rng(8))
     alone = prioritised_plan(paper, starts, goals)
-    result = lns_plan(paper, starts, goals, time_limit=0.5, rng=0)
+    result = lns_plan(paper, starts, goals, time_limit=5.0, rng=0, max_iterations=20)
     candidates = result.stats["candidates"]
     assert candidates["prioritised"] == alone.sum_of_costs  # the distance order works at once
     assert result.stats["first_cost"] == min(c for c in candidates.values() if c is not None)
