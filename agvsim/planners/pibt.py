@@ -234,8 +234,8 @@ class PIBT:
         n_agents: fleet size.
         rng: a generator or seed for the tie-breaking and the distinct base priorities.
         swap: PIBT's swap operation (:class:`_Swap`).
-        prefer_free: the free-cell tie-break of :func:`pibt_step` (off for the online actors,
-            whose recorded outputs predate it; the one-shot solver :func:`pibt_solve` uses it).
+        prefer_free: the free-cell tie-break of :func:`pibt_step` (off by default; see
+            :func:`pibt_solve`).
     """
 
     def __init__(
@@ -327,14 +327,16 @@ def pibt_solve(
     time_limit: float = 10.0,
     rng: np.random.Generator | int = 0,
     swap: bool = True,
-    prefer_free: bool = True,
+    prefer_free: bool = False,
 ) -> PlanResult:
     """Run PIBT until every agent has visited its goals in order and all stand on their last goal.
 
     An agent heads for its next unvisited goal; after its last one it keeps heading there (and may
     be pushed off and come back). Fails cleanly when ``max_steps`` or ``time_limit`` runs out.
-    ``prefer_free``: the free-cell tie-break of :func:`pibt_step` (fewer agents pushed about,
-    fewer knocked off their goals).
+    ``prefer_free``: the free-cell tie-break of :func:`pibt_step`, off by default: PIBT alone has
+    no search to leave a cycle by, and with it 2 of 3 random 400-agent instances on the 63 x 161
+    warehouse ended in agents circling (1000 steps), against none without (LaCAM, which searches,
+    gains from it).
     """
     begin = time.perf_counter()
     starts, goals = check_instance(layout, starts, goal_seqs)
