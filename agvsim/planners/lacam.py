@@ -22,10 +22,13 @@ Each configuration keeps ``g``, the cost of the best known way to it (an edge co
 that is not resting at its final goal in both configurations, so a plan's ``g`` is its sum of
 costs when nobody is knocked off a goal), and the edges out of it. Reaching a known configuration
 along a cheaper way *rewires* it: its parent changes and the saving spreads to every
-configuration reached from it (Dijkstra over the known edges). After the first plan, a
+configuration reached from it along the known edges. After the first plan, a
 configuration whose ``g`` plus the sum of the agents' remaining distances cannot beat the best
 plan is dropped. Every plan the search finds is scored by its true sum of costs and the
-cheapest is kept, so the result never gets worse than the first plan.
+cheapest is kept, so the result never gets worse than the first plan. It pays on small fleets
+(4 agents: 1.61x the lower bound to 1.08x in 2 s); with hundreds of agents a Python PIBT step
+costs milliseconds and the search finds nothing cheaper within seconds, which is why the ``lns``
+solver refines LaCAM's first plan by LNS instead (docs/planners-scale.md).
 """
 
 from __future__ import annotations

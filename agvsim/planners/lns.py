@@ -19,8 +19,8 @@ goal sequences share output points).
   first. PIBT-based first plans (LaCAM) lose most of their cost this way: agents get to their
   goals about on time, and are pushed off again by agents passing through one-lane aisles.
 
-:func:`lns_plan` is the one-shot planner built on it: the best first plan of prioritised planning
-and LaCAM, then LNS for the rest of the time limit.
+:func:`lns_plan` is the one-shot planner built on it: LaCAM's first plan (or a cheaper prioritised
+one), then LNS for the rest of the time limit.
 """
 
 from __future__ import annotations

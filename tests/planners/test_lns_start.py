@@ -3,9 +3,12 @@ and iteration budgets that make its refinement the same on any machine."""
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
+from agvsim.cli import main
 from agvsim.layout import Layout
 from agvsim.layout.mapf import mapf_warehouse
 from agvsim.planners import lower_bound, random_instance, validate_plan
@@ -71,3 +74,26 @@ def test_lns_brings_200_agents_on_the_63x161_warehouse_near_the_lower_bound():
     assert validate_plan(layout, starts, result.paths, goals=goals).ok
     assert result.stats["first_cost"] / bound > 1.4  # LaCAM's plan: agents knocked off their goals
     assert result.sum_of_costs / bound < 1.2  # measured: 1.48x first, 1.175x after 60 neighbourhoods
+
+
+@pytest.mark.parametrize("solver", ["lacam", "lns", "prioritised"])
+def test_plan_reports_the_ratio_to_the_lower_bound_and_when_the_first_plan_came(capsys, tmp_path, solver):
+    rows = ["....", ".@@.", "....", ".@@.", "...."]
+    (tmp_path / "m.map").write_text("type octile\nheight 5\nwidth 4\nmap\n" + "\n".join(rows) + "\n")
+    agents = [((0, 0), (3, 4)), ((3, 0), (0, 4)), ((0, 2), (3, 2))]
+    lines = ["version 1", *("\t".join(map(str, (0, "m.map", 4, 5, *s, *g, 5.0))) for s, g in agents)]
+    (tmp_path / "m.scen").write_text("\n".join(lines) + "\n")
+    argv = [
+        "plan",
+        "--solver",
+        solver,
+        "--layout",
+        str(tmp_path / "m.map"),
+        "--scen",
+        str(tmp_path / "m.scen"),
+    ]
+    assert main([*argv, "--wall-seconds", "0.5", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["solved"] and data["valid"]
+    assert data["ratio"] == round(data["sum_of_costs"] / data["lower_bound"], 4) >= 1.0
+    assert 0 < data["first_seconds"] <= data["seconds"]
