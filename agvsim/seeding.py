@@ -23,9 +23,10 @@ def episode_seed(seed: int, k: int) -> np.random.SeedSequence:
     return np.random.SeedSequence([int(seed), int(k)])
 
 
-def actor_rngs(seed: int, episodes: range | list[int]) -> list[np.random.Generator]:
-    """One generator per episode for the actor, independent of the world's (spawn key 1)."""
-    return [np.random.default_rng(np.random.SeedSequence([int(seed), int(k), 1])) for k in episodes]
+def actor_rngs(seed: int, episodes: range | list[int], key: int = 1) -> list[np.random.Generator]:
+    """One generator per episode for the actor, independent of the world's (spawn key 1; another
+    ``key`` for a second actor in the same episodes)."""
+    return [np.random.default_rng(np.random.SeedSequence([int(seed), int(k), int(key)])) for k in episodes]
 
 
 class RowGenerators:

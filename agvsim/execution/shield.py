@@ -50,7 +50,7 @@ from ..moves import Move
 from ..planners.pibt import PIBT
 from ..worlds import world_entry
 
-__all__ = ["SHIELDS", "CollisionShield", "PreferenceActor", "with_shield"]
+__all__ = ["SHIELDS", "CollisionShield", "PIBTResolver", "PreferenceActor", "rank_moves", "with_shield"]
 
 SHIELDS = ("pibt",)
 """Names ``--shield`` takes."""
@@ -77,47 +77,40 @@ class PreferenceActor(Protocol):
     def probabilities(self, obs: np.ndarray, mask: np.ndarray, view: FleetView) -> np.ndarray: ...
 
 
-class CollisionShield:
-    """``actor``'s moves made conflict-free by PIBT over its own preferences (module docstring).
+class PIBTResolver:
+    """Conflict-free moves from each AGV's ranking of its moves: one PIBT step with priority
+    inheritance per env (module docstring: Candidates, Priorities, Fixed AGVs). What a
+    :class:`CollisionShield` runs on a learned actor's preferences, and what training behind the
+    shield (``TrainConfig.shield``) runs on the moves the collector draws.
 
     Args:
-        actor: a :class:`PreferenceActor` (``CheckpointActor``).
         follow: the world lets an AGV enter a cell another AGV leaves in the same step (the
             grid); False in out-of-step worlds: no pushes then.
         patience: steps an AGV on duty waits in a row, away from its target, before it may push
-            an AGV out of a cell nearer its target rather than wait (``None``: never).
+            an AGV out of a cell nearer its target rather than wait (``None``: never; 0: at once,
+            PIBT's own rule).
     """
 
-    def __init__(self, actor: PreferenceActor, follow: bool = True, patience: int | None = PATIENCE):
-        if not isinstance(actor, PreferenceActor):
-            name = getattr(actor, "name", type(actor).__name__)
-            raise ValueError(
-                f"--shield: actor {name!r} gives no move probabilities; a shield wraps a learned "
-                "actor (--checkpoint F), not a --policy"
-            )
-        if patience is not None and (not isinstance(patience, int) or patience < 1):
-            raise ValueError(f"shield patience must be an integer >= 1 (steps) or None, got {patience!r}")
-        self.actor, self.follow, self.patience = actor, follow, patience
-        self.greedy = getattr(actor, "greedy", True)
-        self.name = f"{actor.name}, PIBT collision shield"
+    def __init__(self, follow: bool = True, patience: int | None = PATIENCE):
+        if patience is not None and (not isinstance(patience, int) or patience < 0):
+            raise ValueError(f"shield patience must be an integer >= 0 (steps) or None, got {patience!r}")
+        self.follow, self.patience = follow, patience
         self.changed = 0
-        """AGV moves the shield changed from the policy's first choice since the last reset."""
+        """AGV moves that differ from their AGV's first choice since the last reset."""
         self.pibt: list[PIBT] = []
         """Each env's PIBT fleet (its priorities), from the last reset."""
         self.waited = np.zeros((0, 0), dtype=np.int64)
         """``[E, N]`` steps in a row each AGV on duty has waited away from its target."""
 
     def reset(self, view: FleetView, rngs: list[np.random.Generator]) -> None:
-        self.actor.reset(view, rngs)
-        own = [rng.spawn(2) for rng in rngs]
-        self.pibt = [PIBT(view.layout, view.n_agvs, priority, swap=False) for priority, _ in own]
-        self._draw = [draw for _, draw in own]
+        """New episodes: base priorities drawn from ``rngs`` (one per env)."""
+        self.pibt = [PIBT(view.layout, view.n_agvs, rng, swap=False) for rng in rngs]
         self._next = view.layout.next_cell
         self.waited = np.zeros((view.n_envs, view.n_agvs), dtype=np.int64)
         self.changed = 0
 
-    def act(self, obs: np.ndarray, mask: np.ndarray, view: FleetView) -> np.ndarray:
-        ranked = self.rank(self.actor.probabilities(obs, mask, view))
+    def resolve(self, ranked: np.ndarray, mask: np.ndarray, view: FleetView) -> np.ndarray:
+        """``[E, N]`` moves for rankings ``ranked`` ``[E, N, 5]`` (most wanted first) and masks."""
         pos, target = view.pos, view.target
         held = view.frozen | ~view.ready
         on_duty = (view.phase != IDLE) & ~held
@@ -142,21 +135,6 @@ class CollisionShield:
             self.changed += int(((moves[e] != ranked[e, :, 0]) & ~held[e]).sum())
         return moves
 
-    def rank(self, probabilities: np.ndarray) -> np.ndarray:
-        """``[E, N, 5]`` each AGV's moves, most wanted first (ties by move index; a sampled policy's
-        first one drawn from its probabilities, from the env's generator)."""
-        ranked = np.argsort(-probabilities, axis=-1, kind="stable")
-        if self.greedy:
-            return ranked
-        for e, draw in enumerate(self._draw):
-            p = probabilities[e].astype(np.float64)
-            cumulative = p.cumsum(axis=-1)
-            u = draw.random(len(p)) * cumulative[:, -1]
-            first = np.minimum((cumulative <= u[:, None]).sum(axis=-1), p.shape[-1] - 1)
-            rest = ranked[e] != first[:, None]  # the drawn move first, the others in rank order
-            ranked[e] = np.concatenate([first[:, None], ranked[e][rest].reshape(len(p), -1)], axis=1)
-        return ranked
-
     def _candidates(self, cell: int, table, ranked, mask, dist: list[int], stuck: bool) -> list[int]:
         """One AGV's distinct next cells in its order (module docstring, Candidates)."""
         allowed, pushes = [], []
@@ -178,6 +156,75 @@ class CollisionShield:
         return out
 
 
+def rank_moves(probabilities: np.ndarray, first: np.ndarray | None = None) -> np.ndarray:
+    """``[E, N, 5]`` each AGV's moves, most wanted first (ties by move index), or with ``first``
+    (``[E, N]``, e.g. sampled moves) that move first and the others in that order."""
+    ranked = np.argsort(-probabilities, axis=-1, kind="stable")
+    if first is None:
+        return ranked
+    rest = ranked != first[..., None]
+    others = ranked[rest].reshape(*ranked.shape[:-1], ranked.shape[-1] - 1)
+    return np.concatenate([first[..., None], others], axis=-1)
+
+
+class CollisionShield:
+    """``actor``'s moves made conflict-free by PIBT over its own preferences (module docstring).
+
+    Args:
+        actor: a :class:`PreferenceActor` (``CheckpointActor``).
+        follow, patience: as :class:`PIBTResolver`'s.
+    """
+
+    def __init__(self, actor: PreferenceActor, follow: bool = True, patience: int | None = PATIENCE):
+        if not isinstance(actor, PreferenceActor):
+            name = getattr(actor, "name", type(actor).__name__)
+            raise ValueError(
+                f"--shield: actor {name!r} gives no move probabilities; a shield wraps a learned "
+                "actor (--checkpoint F), not a --policy"
+            )
+        self.resolver = PIBTResolver(follow, patience)
+        self.actor, self.follow, self.patience = actor, follow, patience
+        self.greedy = getattr(actor, "greedy", True)
+        self.name = f"{actor.name}, PIBT collision shield"
+
+    @property
+    def changed(self) -> int:
+        """AGV moves the shield changed from the policy's first choice since the last reset."""
+        return self.resolver.changed
+
+    @property
+    def pibt(self) -> list[PIBT]:
+        """Each env's PIBT fleet (its priorities), from the last reset."""
+        return self.resolver.pibt
+
+    @property
+    def waited(self) -> np.ndarray:
+        """``[E, N]`` steps in a row each AGV on duty has waited away from its target."""
+        return self.resolver.waited
+
+    def reset(self, view: FleetView, rngs: list[np.random.Generator]) -> None:
+        self.actor.reset(view, rngs)
+        own = [rng.spawn(2) for rng in rngs]
+        self.resolver.reset(view, [priority for priority, _ in own])
+        self._draw = [draw for _, draw in own]
+
+    def act(self, obs: np.ndarray, mask: np.ndarray, view: FleetView) -> np.ndarray:
+        return self.resolver.resolve(self.rank(self.actor.probabilities(obs, mask, view)), mask, view)
+
+    def rank(self, probabilities: np.ndarray) -> np.ndarray:
+        """``[E, N, 5]`` each AGV's moves, most wanted first (ties by move index; a sampled policy's
+        first one drawn from its probabilities, from the env's generator)."""
+        if self.greedy:
+            return rank_moves(probabilities)
+        first = np.zeros(probabilities.shape[:-1], dtype=np.int64)
+        for e, draw in enumerate(self._draw):
+            p = probabilities[e].astype(np.float64)
+            cumulative = p.cumsum(axis=-1)
+            u = draw.random(len(p)) * cumulative[:, -1]
+            first[e] = np.minimum((cumulative <= u[:, None]).sum(axis=-1), p.shape[-1] - 1)
+        return rank_moves(probabilities, first)
+
+
 def with_shield(actor, shield: str | None, world: str = "grid"):
     """``actor`` behind collision shield ``shield`` (:data:`SHIELDS`; ``None``: as it is) for the
     registered world ``world`` (an out-of-step one gets ``follow=False``); a one-line ValueError
@@ -186,4 +233,14 @@ def with_shield(actor, shield: str | None, world: str = "grid"):
         return actor
     if shield not in SHIELDS:
         raise ValueError(f"--shield {shield!r}: unknown shield, expected one of {', '.join(SHIELDS)}")
-    return CollisionShield(actor, follow=not world_entry(world).out_of_step)
+    return CollisionShield(actor, follow=not world_entry(world).out_of_step, patience=trained_patience(actor))
+
+
+def trained_patience(actor) -> int | None:
+    """The patience ``actor``'s policy was trained behind (its config's ``shield_patience`` when it
+    trained behind a shield, ``TrainConfig.shield``), else :data:`PATIENCE`: a policy meets the
+    shield it learnt with."""
+    cfg = getattr(actor, "cfg", None)
+    if cfg is not None and getattr(cfg, "shield", None) is not None:
+        return cfg.shield_patience
+    return PATIENCE

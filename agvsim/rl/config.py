@@ -146,6 +146,20 @@ class TrainConfig:
     """Passes of cross-entropy over the recorded episodes."""
     imitate_lr: float = setting(1e-3, gt=0)
     """Adam learning rate of imitation."""
+    imitate_rounds: int = setting(0, ge=0)
+    """DAgger rounds after behaviour cloning: the policy plays behind the PIBT collision shield,
+    the planner labels the states it reaches, and the actor is fitted on all samples again."""
+    imitate_stages: bool = False
+    """With a curriculum: imitate (cloning and DAgger rounds) again at the start of every stage,
+    in the stage's world, not only before the first iteration."""
+    shield: str | None = setting(None, test=non_empty, says="a collision shield's name")
+    """Train behind this collision shield (``pibt``: :mod:`agvsim.execution.shield`), the way the
+    policy will be deployed: the drawn moves are each AGV's first choice, the shield's
+    conflict-free moves are played (:func:`agvsim.rl.ppo.collect`); ``keep = "best"`` then
+    evaluates behind it too."""
+    shield_patience: int | None = setting(2, ge=0)
+    """The training shield's patience, and the one ``--shield`` deploys the checkpoint with (:class:`~agvsim.execution.shield.PIBTResolver`): steps an
+    AGV waits before it pushes towards its target; 0 pushes at once, as PIBT itself does."""
     curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
     """Stages over fleet sizes and procedural warehouses (:mod:`agvsim.rl.curriculum`); off by default."""
 
@@ -187,6 +201,31 @@ def check_options(cfg: TrainConfig, where: str | None = None) -> None:
         if world.physical or world.out_of_step:  # the planner's moves are recorded step by step
             raise ConfigError(
                 f" = {cfg.world!r}: imitation plays the planner in the grid world", field="world", where=where
+            )
+    if (cfg.imitate_rounds or cfg.imitate_stages) and cfg.imitate is None:
+        field_name = "imitate_rounds" if cfg.imitate_rounds else "imitate_stages"
+        raise ConfigError(
+            ": DAgger rounds and stage imitation need imitate = a planner", field=field_name, where=where
+        )
+    if cfg.imitate_stages and not cfg.curriculum.active:
+        raise ConfigError(
+            ": imitation at every stage needs a [curriculum]", field="imitate_stages", where=where
+        )
+    if cfg.shield is not None:
+        from ..execution.shield import SHIELDS
+        from ..worlds import world_entry
+
+        if cfg.shield not in SHIELDS:
+            raise ConfigError(
+                f" = {cfg.shield!r}: unknown shield, expected one of {', '.join(SHIELDS)}",
+                field="shield",
+                where=where,
+            )
+        if world_entry(cfg.world).out_of_step or world_entry(cfg.world).physical:
+            raise ConfigError(
+                f" = {cfg.world!r}: training behind a shield runs in the grid world",
+                field="world",
+                where=where,
             )
     check_curriculum(cfg, where)
 

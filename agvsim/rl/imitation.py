@@ -15,6 +15,19 @@ world and fits the actor to its moves (MAPF-GPT's recipe: learning from planner 
    them: :meth:`ActorCritic.evaluate_episodes`), with its own Adam; only samples of AGVs on duty
    whose planner move the mask allows count. The critic is left alone.
 
+3. :func:`dagger` (``imitate_rounds`` > 0): behaviour cloning alone drifts: the cloned policy's
+   small mistakes take the fleet to states the planner never showed it (measured: a cloned
+   policy that repeats 88 % of PIBT's moves delivered nothing), and behind the collision shield
+   the policy's *ranking* of moves is what decides. So each DAgger round (Ross et al. 2011)
+   plays the current policy behind the PIBT shield (:mod:`agvsim.execution.shield`, as it is
+   deployed) for ``imitate_episodes`` episodes, while the planner runs alongside on the same
+   states and says what it would do (its labels, never played); the new samples join the old
+   ones and the actor is fitted again. Round ``r`` plays episodes ``(r + 1) * imitate_episodes``
+   on of ``world_seed``, after the behaviour-cloning ones.
+
+With a curriculum and ``imitate_stages``, all of this runs again at the start of every stage,
+in the stage's world (its fleet and warehouse), where the larger fleets' congestion is.
+
 Then PPO goes on from those weights with a fresh optimiser. Nothing here depends on the
 observation: the world the trainer built observes as the config says (``paper`` or ``local``)
 and the network is the one that reads it. Same seed, same demonstrations, same weights.
@@ -29,6 +42,7 @@ import torch
 
 from ..actors import make_actor
 from ..seeding import actor_rngs
+from .actor import CheckpointActor
 from .networks import ActorCritic
 
 
@@ -44,32 +58,47 @@ class Demonstrations:
 
 
 @torch.no_grad()
-def demonstrations(world, actor, episodes: int, seed: int, task_seed: int | None = None) -> Demonstrations:
-    """Play ``episodes`` episodes of ``actor`` in the batched lockstep ``world`` (``n_envs`` at a
-    time) and record observations, masks and moves; episode ``k`` is episode ``k`` of ``seed``
-    (or, with ``task_seed``, every episode the task set of ``task_seed``)."""
+def demonstrations(
+    world,
+    actor,
+    episodes: int,
+    seed: int,
+    task_seed: int | None = None,
+    driver=None,
+    first_episode: int = 0,
+) -> Demonstrations:
+    """Play ``episodes`` episodes in the batched lockstep ``world`` (``n_envs`` at a time) and
+    record observations, masks and ``actor``'s moves; episode ``k`` is episode
+    ``first_episode + k`` of ``seed`` (or, with ``task_seed``, every episode the task set of
+    ``task_seed``). ``driver`` (default: ``actor`` itself) is who moves the fleet: with one,
+    ``actor`` only labels the states the driver leads to (DAgger)."""
     steps, n_envs = world.config.max_steps, world.n_envs
+    end = first_episode + episodes
     batches = []
-    for first in range(0, episodes, n_envs):
+    for first in range(first_episode, end, n_envs):
         if task_seed is None:
             obs, mask = world.reset(seed=seed, first_episode=first)
         else:
             obs, mask = world.reset(seed=task_seed, replicate=True)
-        actor.reset(world.view, actor_rngs(seed, range(first, first + n_envs)))
+        ids = range(first, first + n_envs)
+        actor.reset(world.view, actor_rngs(seed, ids))
+        if driver is not None:
+            driver.reset(world.view, actor_rngs(seed, ids, key=2))
         out = {
             "obs": np.zeros((steps, *obs.shape), dtype=np.float32),
             "masks": np.zeros((steps, *mask.shape), dtype=np.int8),
             "actions": np.zeros((steps, *mask.shape[:2]), dtype=np.int64),
             "weight": np.zeros((steps, *mask.shape[:2]), dtype=np.float32),
         }
-        ended = np.arange(first, first + n_envs) >= episodes  # a last batch's spare envs do not count
+        ended = np.arange(first, first + n_envs) >= end  # a last batch's spare envs do not count
         for t in range(steps):
             actions = np.asarray(actor.act(obs, mask, world.view), dtype=np.int64)
+            played = actions if driver is None else np.asarray(driver.act(obs, mask, world.view))
             alive = ~world.frozen & ~ended[:, None]
             allowed = np.take_along_axis(mask, actions[..., None], axis=-1)[..., 0] > 0
             out["obs"][t], out["masks"][t], out["actions"][t] = obs, mask, actions
             out["weight"][t] = alive & allowed
-            result = world.step(actions)
+            result = world.step(played)
             ended |= result.terminated | result.truncated
             obs, mask = result.obs, result.mask
             if ended.all():
@@ -133,17 +162,40 @@ def agreement(net: ActorCritic, demos: Demonstrations, window: int) -> float:
     return float(same.sum() / max(demos.weight.sum(), 1.0))
 
 
-def imitate(trainer) -> dict[str, float]:
-    """Pretrain ``trainer``'s network on demonstrations of ``cfg.imitate`` in its training world."""
+def concatenate(a: Demonstrations, b: Demonstrations) -> Demonstrations:
+    """``a``'s episodes then ``b``'s (of one world: the same step count and fleet)."""
+    return Demonstrations(**{k: np.concatenate([getattr(a, k), getattr(b, k)]) for k in vars(a)})
+
+
+def imitate(trainer, stage: int = 0) -> dict[str, float]:
+    """Pretrain ``trainer``'s network on demonstrations of ``cfg.imitate`` in its training world
+    (behaviour cloning, then ``imitate_rounds`` DAgger rounds); ``stage``: the curriculum stage it
+    runs at the start of (its generator is the stage's own; stage 0 draws as before DAgger)."""
     cfg, world = trainer.cfg, trainer.core
     actor = make_actor(cfg.imitate, trainer.layout, world.config)
     task_seed = trainer.world_seed if cfg.fixed_tasks else None
     demos = demonstrations(world, actor, cfg.imitate_episodes, trainer.world_seed, task_seed)
-    rng = np.random.default_rng([cfg.seed, 11])  # not the PPO generator: its stream stays the same
-    stats = clone(
-        trainer.net, demos, trainer.window, cfg.imitate_epochs, cfg.imitate_lr, cfg.ppo.minibatches, rng
-    )
+    # not the PPO generator: its stream stays the same
+    rng = np.random.default_rng([cfg.seed, 11] if stage == 0 else [cfg.seed, 11, stage])
+    fit = (trainer.window, cfg.imitate_epochs, cfg.imitate_lr, cfg.ppo.minibatches, rng)
+    stats = clone(trainer.net, demos, *fit)
+    for r in range(cfg.imitate_rounds):
+        demos, stats = dagger(trainer, actor, demos, r, task_seed, fit)
     return {"planner": cfg.imitate, **stats}
 
 
-__all__ = ["Demonstrations", "agreement", "clone", "demonstrations", "imitate"]
+def dagger(trainer, actor, demos: Demonstrations, round_: int, task_seed, fit) -> tuple:
+    """One DAgger round (module docstring, 3): the current policy behind the PIBT shield moves,
+    ``actor`` labels, the samples join ``demos`` and the network is fitted again on all of them."""
+    cfg, world = trainer.cfg, trainer.core
+    driver = trainer.shielded(CheckpointActor(cfg, trainer.net, trainer.layout, greedy=True))
+    first = (round_ + 1) * cfg.imitate_episodes
+    new = demonstrations(
+        world, actor, cfg.imitate_episodes, trainer.world_seed, task_seed, driver=driver, first_episode=first
+    )
+    demos = concatenate(demos, new)
+    stats = clone(trainer.net, demos, *fit)
+    return demos, {**stats, "rounds": float(round_ + 1), "shield_changed": float(driver.changed)}
+
+
+__all__ = ["Demonstrations", "agreement", "clone", "concatenate", "dagger", "demonstrations", "imitate"]

@@ -81,6 +81,7 @@ class KeepBest:
             layout=layout,
             modes=("greedy",),
             world=cfg.world,
+            wrap=None if t.shield is None else t.shielded,
         )["greedy"]
         means = summarise_runs(results, ("reward", "tasks_done", "success", "conflicts"))
         row = {"episode": t.episodes, "iteration": t.iteration, "env_steps": t.env_steps, **means}

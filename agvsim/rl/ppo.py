@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from ..execution.shield import rank_moves
 from ..grid import GridCore
 from ..seeding import next_seed
 from .config import PPOConfig
@@ -142,6 +143,7 @@ class PolicyStep:
         the sampled moves.
         """
         w, logits, value = self.forward(mask)
+        self.logits = logits  # what a collision shield ranks the other moves by (collect)
         if greedy:
             actions = logits.argmax(dim=-1).numpy()
             logp = np.zeros(actions.shape, dtype=np.float32)
@@ -194,8 +196,16 @@ def collect(
     rng: np.random.Generator,
     greedy: bool = False,
     task_seed: int | None = None,
+    shield=None,
 ) -> Rollout:
     """Run one episode in every env of ``core`` with the current policy.
+
+    With ``shield`` (a :class:`~agvsim.execution.shield.PIBTResolver`) the fleet trains behind
+    the collision shield it will be deployed with: each AGV's drawn move is its first choice,
+    its other moves follow by probability, and the shield's conflict-free moves are played; the
+    drawn moves are what PPO learns from (the shield is part of the world the policy acts in),
+    so the policy learns which first choice serves it best behind the shield. Its base
+    priorities come from generators spawned from ``rng``.
 
     With ``task_seed`` every env plays the same episode set-up (start cells, tasks, assignment):
     episode 0 of that seed, every time (training on one fixed task set; ``agvsim evaluate
@@ -208,10 +218,16 @@ def collect(
     episodes: dict[int, dict[str, float]] = {}
     ended = np.zeros(n_envs, dtype=bool)
     cut = np.zeros((n_envs, n), dtype=bool)
+    if shield is not None:
+        shield.reset(core.view, rng.spawn(n_envs))
     for t in range(steps):
         w, actions, logp, value = policy(mask, rng, greedy)
         alive = ~core.frozen & ~ended[:, None]
-        result = core.step(actions)
+        played = actions
+        if shield is not None:
+            ranked = rank_moves(torch.softmax(policy.logits, dim=-1).numpy(), actions)
+            played = shield.resolve(ranked, mask, core.view)
+        result = core.step(played)
         out["obs"][t], out["masks"][t], out["actions"][t] = w[:, :, -1], mask, actions
         out["logp"][t], out["values"][t] = logp, value
         out["rewards"][t] = result.reward

@@ -43,6 +43,7 @@ import torch
 
 from .. import tomlio
 from ..atomic import write_text_atomic
+from ..execution.shield import CollisionShield, PIBTResolver
 from ..layout import PRESETS, Layout, layout_record, layout_sha256, resolve_layout
 from ..metrics import TRAINING_CSV, csv_text
 from ..worlds import make_world, world_entry
@@ -176,6 +177,7 @@ class Trainer:
         self.keeper = KeepBest(self) if cfg.keep == "best" else None
         self.curriculum = Curriculum(cfg, self.layout, build_world) if cfg.curriculum.active else None
         self.imitation: dict | None = None
+        self.shield = None if cfg.shield is None else PIBTResolver(follow=True, patience=cfg.shield_patience)
         if saved is not None:
             self._restore(saved, checkpoint)
         if self.curriculum is not None:  # the stage's world: the first, or the one a resumed run stopped in
@@ -199,7 +201,9 @@ class Trainer:
         elif world_entry(self.cfg.world).out_of_step:  # one sample per decision
             rollout = collect_decisions(self.core, self.net, self.window, self.rng, task_seed=task_seed)
         else:
-            rollout = collect(self.core, self.net, self.window, self.rng, task_seed=task_seed)
+            rollout = collect(
+                self.core, self.net, self.window, self.rng, task_seed=task_seed, shield=self.shield
+            )
         stats = update(self.net, self.optimizer, rollout, self.cfg.ppo, self.rng, self.window)
         self.last_update = stats
         self.iteration += 1
@@ -273,12 +277,27 @@ class Trainer:
                 if self.keeper is not None and self.keeper.due(episodes):
                     self.keeper.evaluate(writer)
                 if self.curriculum is not None:
+                    stage = self.curriculum.stage
                     self.curriculum.after_iteration(self, self.env_steps - before)
+                    if self.cfg.imitate_stages and self.cfg.imitate and self.curriculum.stage != stage:
+                        self._imitate_stage(writer)
                 if self.iteration % self.cfg.checkpoint_every == 0 or self.done:
                     self.save()
         self.save()
         writer.close()
         return self.summary()
+
+    def shielded(self, actor):
+        """``actor`` behind the shield the run trains behind (``keep = "best"`` evaluates so)."""
+        return CollisionShield(actor, follow=True, patience=self.cfg.shield_patience)
+
+    def _imitate_stage(self, writer) -> None:
+        """Imitation again in the new stage's world (``imitate_stages``); its statistics join the run's."""
+        stage = self.curriculum.stage
+        stats = imitate(self, stage=stage)
+        self.imitation = {**(self.imitation or {}), f"stage{stage}": stats}
+        for key in ("loss", "agreement"):
+            writer.add_scalar(f"imitation/{key}", stats[key], self.env_steps)
 
     # ------------------------------------------------------------------ bookkeeping
     def _recent_mean(self) -> float:
