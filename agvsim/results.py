@@ -54,8 +54,10 @@ HELDOUT = "family:heldout:7"
 ACTORS = ("learned", "learned+shield", "pibt", "shortest-path")
 """The rows of each learned case: the checkpoint greedy, behind ``--shield pibt``, and two baselines."""
 PLANNER_SECONDS = "seconds to the plan, mean (wall)"
+FIRST_SECONDS = "seconds to the first plan, mean (wall)"
 TIMING_LABELS = (
     PLANNER_SECONDS,
+    FIRST_SECONDS,
     compare_metric("plan_ms").label,
     compare_metric("lifelong_plan_ms").label,
 )
@@ -321,16 +323,23 @@ def plan_rows(case: PlanCase, solvers: Sequence[str], log: Log) -> list[list[str
         if not fits(name, case.n_agents):
             continue
         begin = time.perf_counter()
-        ratios, seconds = [], []
+        ratios, seconds, firsts = [], [], []
         for seed, (starts, goals), bound in zip(case.seeds, instances, bounds, strict=True):
             result = SOLVERS[name].solve(layout, starts, goals, time_limit=case.time_limit, seed=seed)
             if result.solved and validate_plan(layout, starts, result.paths, goals=goals).ok:
                 ratios.append(result.sum_of_costs / bound)
                 seconds.append(result.seconds)
+                firsts.append(result.stats.get("first_seconds", result.seconds))  # anytime: its first plan
         solved = f"{len(ratios)}/{len(instances)}"
         ratio = f"{np.mean(ratios):.2f} ({max(ratios):.2f})" if ratios else "—"
         rows.append(
-            [case.label(), name, solved, ratio, _num(float(np.mean(seconds)) if seconds else None, ".2f")]
+            [
+                case.label(),
+                name,
+                solved,
+                ratio,
+                *(_num(float(np.mean(t)) if t else None, ".2f") for t in (firsts, seconds)),
+            ]
         )
         log(f"planners {case.label()} {name}: {time.perf_counter() - begin:.1f} s")
     return rows
@@ -352,9 +361,16 @@ def planners_markdown(quick: bool, log: Log) -> str:
         + " and ".join(f"`{a}`" for a in anytime)
         + " improve until the time limit, so their rows depend on the machine's speed"
         + (" (left out of the quick run)" if quick else "")
-        + "; so do the seconds."
+        + "; so do the seconds (an anytime solver's first plan comes before its last)."
     )
-    head = ("instances", "solver", "solved", "sum of costs / lower bound, mean (max)", PLANNER_SECONDS)
+    head = (
+        "instances",
+        "solver",
+        "solved",
+        "sum of costs / lower bound, mean (max)",
+        FIRST_SECONDS,
+        PLANNER_SECONDS,
+    )
     return caption("planners", quick, about) + "\n" + markdown_table(head, rows)
 
 
