@@ -182,12 +182,12 @@ class RolledADG:
 
 def _lockstep(actor):
     """The actor rolled in the model: a learned one behind the lock-step PIBT collision shield."""
-    from .shield import CollisionShield, PreferenceActor
+    from .shield import CollisionShield, PreferenceActor, trained_patience
 
     if isinstance(actor, CollisionShield):
         return CollisionShield(actor.actor, follow=True, patience=actor.patience)
     if isinstance(actor, PreferenceActor):
-        return CollisionShield(actor, follow=True)
+        return CollisionShield(actor, follow=True, patience=trained_patience(actor))
     return actor
 
 
