@@ -125,11 +125,14 @@ def bench_train(
 
 def bench_policy_step(wall_seconds: float, seed: int = 0, n: int = 200, window: int = 11) -> list[dict]:
     """The fleet-scale policy per fleet step on one core: ``local observation`` (every AGV's window
-    and scalars) and ``local policy step`` (encode the new observations, the LSTM over the last 5,
-    the heads, the greedy move) for ``n`` AGVs, lifelong, on the large warehouse of ``pibt step``
-    (:mod:`agvsim.planners.bench`). A fresh network: its speed does not depend on its weights."""
+    and scalars), ``local policy step`` (encode the new observations, the LSTM over the last 5,
+    the heads, the greedy move) and ``shield step`` (the PIBT collision shield over the policy's
+    ranking, :class:`~agvsim.execution.shield.PIBTResolver`, whose moves are played) for ``n``
+    AGVs, lifelong, on the large warehouse of ``pibt step`` (:mod:`agvsim.planners.bench`). A
+    fresh network: its speed does not depend on its weights."""
     import torch
 
+    from .execution.shield import PIBTResolver, rank_moves
     from .planners.bench import LARGE, timing_row
     from .rl import TrainConfig
     from .rl.policy import build_policy
@@ -145,11 +148,17 @@ def bench_policy_step(wall_seconds: float, seed: int = 0, n: int = 200, window: 
         obs, mask = core.reset(seed=seed)
         policy = PolicyStep(build_policy(cfg).eval(), cfg.window)
         policy.start(obs)
-        observe_ms, act_ms, begin = [], [], time.perf_counter()
+        shield = PIBTResolver(patience=0)
+        shield.reset(core.view, [np.random.default_rng([seed, 1])])
+        observe_ms, act_ms, shield_ms, begin = [], [], [], time.perf_counter()
         while time.perf_counter() - begin < wall_seconds or len(act_ms) < 10:
             t0 = time.perf_counter()
             actions = policy(mask, greedy=True)[1]
             acting = time.perf_counter() - t0
+            t0 = time.perf_counter()
+            ranked = rank_moves(torch.softmax(policy.logits, dim=-1).numpy())
+            actions = shield.resolve(ranked, mask, core.view)
+            shield_ms.append(1e3 * (time.perf_counter() - t0))
             result = core.step(actions)
             t0 = time.perf_counter()
             core.observe()  # what the step just computed, timed on its own
@@ -163,6 +172,7 @@ def bench_policy_step(wall_seconds: float, seed: int = 0, n: int = 200, window: 
     return [
         timing_row("local observation", layout, n, "step", observe_ms),
         timing_row("local policy step", layout, n, "step", act_ms),
+        timing_row("shield step", layout, n, "step", shield_ms),
     ]
 
 

@@ -233,8 +233,10 @@ def test_bench_plan_prints_json(capsys):
         "prioritised actor",
         "local observation",
         "local policy step",
+        "shield step",
     }
     assert cases["local policy step"]["n_agents"] == cases["pibt step"]["n_agents"]  # side by side
+    assert cases["shield step"]["n_agents"] == cases["pibt step"]["n_agents"]
     assert cases["pibt step"]["n_agents"] == 200 and all(r["ms_mean"] > 0 for r in data["results"])
 
 
