@@ -17,14 +17,17 @@ what continuous dynamics brings. :class:`AsyncPhysicsCore` drops both:
   are in) and the rangefinders (:meth:`PhysicsCore._sensed_blocked`). What keeps AGVs apart is
   what a real fleet has, in two variants (``AsyncConfig.safety``): ``"local"``, the safety layer
   of each AGV (:mod:`agvsim.physics.safety`) and the policy's own masks; ``"reservation"``, that
-  plus decentralised cell tokens (:mod:`agvsim.physics.reservation`).
+  plus decentralised cell tokens (:mod:`agvsim.physics.reservation`). The ``async-reserve`` rung
+  is the second without the claims below (:data:`ASYNC_OF_EXECUTION`): there the tokens, not
+  the masks, keep an AGV out of a cell another one holds.
 - **What an AGV knows of the others.** A cell another AGV claims looks occupied in the
   observation and masks (the grid world's occupancy rule, ``AsyncConfig.claims_occupy``): the
   cell it stands on, and while it moves its source and target cells; with reservation, every
   cell whose token it holds. So a policy stops asking for a cell another AGV is entering.
 - **Nobody waits for ever.** A move held still (waiting for a token, or stopped by the safety
   layer) for ``give_up_s`` ends where the AGV is, as a refused move, and the AGV asks its actor
-  again, which now sees the cell claimed. With reservation, a cycle of AGVs waiting for each
+  again, which now sees the cell claimed (with ``claims_occupy``; without, it may ask for the cell
+  again and wait for its token once more). With reservation, a cycle of AGVs waiting for each
   other's tokens is found each tick and its highest-index AGV gives up at once
   (:meth:`~agvsim.physics.reservation.ReservationTable.cycle_yielders`). The safety layer also
   brakes for AGVs in the corridor ahead, not only on the ray straight ahead
@@ -128,9 +131,20 @@ class AsyncConfig:
         check(self)
 
 
-SAFETY_OF_EXECUTION = dict(zip(EXECUTIONS, (None, "local", "reservation"), strict=True))
-"""``AsyncConfig.safety`` of each value of the ``physics`` world's ``execution`` parameter
-(:data:`agvsim.worlds.EXECUTIONS`; ``lockstep``: none, the lock-step :class:`PhysicsCore`)."""
+ASYNC_OF_EXECUTION = dict(
+    zip(
+        EXECUTIONS,
+        (None, AsyncConfig(safety="local"), AsyncConfig(safety="reservation", claims_occupy=False)),
+        strict=True,
+    )
+)
+"""The :class:`AsyncConfig` of each value of the ``physics`` world's ``execution`` parameter
+(:data:`agvsim.worlds.EXECUTIONS`; ``lockstep``: none, the lock-step :class:`PhysicsCore`).
+
+``async-reserve`` shows the policy only the cells the AGVs are in (``claims_occupy`` off), so the
+cell tokens are what keep an AGV out of a cell another one is entering or leaving. With the claims
+in the masks as well the masks refuse exactly what a token would, and the two rungs played the
+same moves with no reservation wait (``docs/execution.md``, "The reservation rung")."""
 
 
 def physics_world(
@@ -144,12 +158,12 @@ def physics_world(
     :data:`agvsim.worlds.EXECUTIONS`, or an :class:`AsyncConfig`)."""
     if isinstance(execution, AsyncConfig):
         return AsyncPhysicsCore(layout, config, physics, execution)
-    if execution not in SAFETY_OF_EXECUTION:
+    if execution not in ASYNC_OF_EXECUTION:
         raise ValueError(f"execution must be one of {', '.join(EXECUTIONS)}, got {execution!r}")
-    safety = SAFETY_OF_EXECUTION[execution]
-    if safety is None:
+    asynchronous = ASYNC_OF_EXECUTION[execution]
+    if asynchronous is None:
         return PhysicsCore(layout, config, physics)
-    return AsyncPhysicsCore(layout, config, physics, AsyncConfig(safety=safety))
+    return AsyncPhysicsCore(layout, config, physics, asynchronous)
 
 
 class MoveRecord(NamedTuple):
