@@ -16,7 +16,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..layout import UNREACHABLE, Layout
+from ..layout.cells import where
 from ..planners.graph import PlanGraph, plan_graph
+from ..planners.paths import PlanError
 from ..planners.pibt import PIBT
 from .graphs import blocked_graphs
 
@@ -88,6 +90,7 @@ class PlannerActor:
             begin = time.perf_counter()
             graph = self.graph(pos[e][frozen[e]])
             cells = pos[e].tolist()
+            _check_fleet(self.layout, e, pos[e])
             goals = _goals(graph, cells, target[e].tolist(), frozen[e].tolist())
             nxt = self._next_cells(e, view, graph, cells, goals)
             moves[e] = moves_to(self.layout, pos[e], nxt)
@@ -119,6 +122,21 @@ class PlannerActor:
         if self.swap is not None:
             return self.swap
         return not view.lifelong and getattr(view, "finished", "park") == "park"
+
+
+def _check_fleet(layout: Layout, e: int, cells: np.ndarray) -> None:
+    """Refuse, in one :class:`PlanError` naming the AGV and the cell, a fleet with an AGV off the
+    graph (outside the grid or on an obstacle): no plan starts there. Two AGVs in one cell, which
+    a physical world could once hand over, are planned around instead (PIBT lets them wait as
+    one, and the planners that cannot plan them take a PIBT step)."""
+    inside = (cells >= 0) & (cells < layout.n_cells)
+    if inside.all() and layout.passable[cells].all():
+        return
+    i = int(np.flatnonzero(~inside | ~layout.passable[np.where(inside, cells, 0)])[0])
+    c = int(cells[i])
+    if not inside[i]:
+        raise PlanError(f"env {e}: AGV {i} is on cell {c}, outside the {layout.height}x{layout.width} grid")
+    raise PlanError(f"env {e}: AGV {i} is on cell {c} {where(*divmod(c, layout.width))}, an obstacle")
 
 
 def _goals(graph: PlanGraph, cells: list[int], targets: list[int], frozen: list[bool]) -> list[int]:

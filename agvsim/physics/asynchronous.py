@@ -379,8 +379,8 @@ class AsyncPhysicsCore(PhysicsCore):
         target = drv.controller.target_cell
         pos = self.pos[0]
         cells = self._seen_cells()
-        new_pos = np.where(ended, cells, pos)
-        reached = cells == target
+        new_pos = self._grid_cells(np.where(ended, cells, pos), pos)
+        reached = new_pos == target
         agv_contact = self._contacts[:, AGV_KIND] > 0
         static_contact = (self._contacts > 0).any(axis=1) & ~agv_contact
         drove = ~waits

@@ -153,14 +153,14 @@ class PhysicsCore(GridCore):
         report = self.driver.macro_step(commanded, current_cells=pos[0])
         self.last_report = report
         believed = report.cells if not self.physics.fidelity.pose else self.driver.believed_cells()
-        cells = np.where(believed >= 0, believed, pos[0])
-        new_pos = cells[None, :].astype(np.int64)
+        new_pos = self._grid_cells(believed, pos[0])[None, :]
+        held = (believed >= 0) & (new_pos[0] != believed)  # kept out of a shared cell or an obstacle
         moved = new_pos != pos
         touched = report.contact_ticks > 0  # [N, kinds]
         agv_contact = touched[:, self._kind["agv"]]
         static_contact = touched.any(axis=1) & ~agv_contact
         self._tally(report)
-        return new_pos, moved, static_hit | static_contact[None], refused | agv_contact[None]
+        return new_pos, moved, static_hit | static_contact[None], refused | (agv_contact | held)[None]
 
     def _tally(self, report: MacroReport) -> None:
         p = self.physical
@@ -188,6 +188,26 @@ class PhysicsCore(GridCore):
     def _observe(self):
         self._occupy(self.pos[0])
         return super()._observe()
+
+    def _grid_cells(self, seen: np.ndarray, last: np.ndarray) -> np.ndarray:
+        """``[N]`` the cells the grid puts the AGVs on, given the cells their poses are ``seen`` in
+        and the distinct cells they were on (``last``). Bodies pushed into one another can put two
+        centres in one cell, and a pose can leave the grid or lie over an obstacle; no world may
+        hand an actor either (a planner cannot plan from it). So an AGV seen off the passable
+        cells stays on its last cell, and so does every AGV that moved into a cell another one is
+        on, until none shares: each round sends back at least one mover, and all of them back is
+        ``last``, so it ends. Where nothing of the kind happens, this is ``seen``."""
+        passable = self.layout.passable
+        inside = (seen >= 0) & (seen < len(passable))
+        ok = inside.copy()
+        ok[inside] = passable[seen[inside]]
+        cells = np.where(ok, seen, last).astype(np.int64)
+        while True:
+            _, inverse, counts = np.unique(cells, return_inverse=True, return_counts=True)
+            back = (counts[inverse] > 1) & (cells != last)
+            if not back.any():
+                return cells
+            cells[back] = last[back]
 
     def _seen_cells(self) -> np.ndarray:
         """``[N]`` the cell each AGV believes it is in (its current cell where the pose is off the grid)."""
