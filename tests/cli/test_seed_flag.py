@@ -9,7 +9,10 @@ import pytest
 from agvsim.cli import COMMANDS, main
 
 #: Flags a command cannot parse without (the seed is checked once they parse, before any work).
-REQUIRED = {"plan": ["--solver", "pibt", "--layout", "small", "--scen", "missing.scen"]}
+REQUIRED = {
+    "plan": ["--solver", "pibt", "--layout", "small", "--scen", "missing.scen"],
+    "lorr": ["missing.json"],
+}
 
 
 def _seeded():
