@@ -31,6 +31,7 @@ from .gaps import box_gaps
 from .index import CONTACT_KINDS, ModelIndex
 from .model import build_model, default_start_cells
 from .planar import planar_writer
+from .reservation import Headway, ReservationTable
 from .sim import CheckedStepper, PlanarReader, contact_pairs, planar_arrays, planar_state, set_poses
 
 
@@ -166,6 +167,7 @@ class PhysicsDriver:
         self._touched = np.zeros((n_agvs, len(CONTACT_KINDS)), dtype=bool)  # in the tick under way
         self._touched_pairs: set[tuple[int, int]] = set()
         self._stepper.each = self._watch_contacts
+        self._tokens = ReservationTable(layout, n_agvs, self.cfg.cell_size, self.cfg.agv.footprint_radius)
         self.reset(cells, start_headings)
 
     def _watch_contacts(self) -> None:
@@ -259,13 +261,18 @@ class PhysicsDriver:
         """
         return self.fidelity.ranges(self.data.sensordata[self.index.rangefinder])
 
-    def macro_step(self, moves, timeout_s: float | None = None, current_cells=None) -> MacroReport:
+    def macro_step(
+        self, moves, timeout_s: float | None = None, current_cells=None, headway: bool = False
+    ) -> MacroReport:
         """Execute one move per AGV and run physics until all settle or ``timeout_s`` passes.
 
         Args:
             moves: ``[n]`` :class:`~agvsim.moves.Move` values (already checked by the caller).
             timeout_s: Simulated-time limit (default ``cfg.controller.timeout_s``).
             current_cells: Cells the moves start from (default: the previous targets).
+            headway: An AGV moving into a cell another one starts on holds still until that
+                one's footprint has left it (:class:`~agvsim.physics.reservation.Headway`); the
+                moves of a step without followers run as without it.
 
         Raises:
             PhysicsError: the simulation diverged (names the AGV and time).
@@ -273,10 +280,14 @@ class PhysicsDriver:
         ctl = self.controller
         tick = self.cfg.control_dt
         timeout = self.cfg.controller.timeout_s if timeout_s is None else timeout_s
+        starts = ctl.target_cell.copy() if current_cells is None else np.asarray(current_cells)
         targets = ctl.command(moves, current_cells)
         run = self.begin()
+        hold = Headway.needed(self._tokens, starts, targets) if headway else None
         timed_out = True
         for _ in range(max(1, int(np.ceil(timeout / tick - 1e-9)))):
+            if hold is not None:
+                ctl.speed_limit = hold.caps(run.xy.T)
             wheels, settled = self.control(run)
             if settled.all():
                 timed_out = False
@@ -287,6 +298,8 @@ class PhysicsDriver:
             bx, by, byaw = self.fidelity.believe(x, y, yaw)
             settled = ctl.settled(np.column_stack([bx, by]), byaw, speed, yaw_rate)
             timed_out = not settled.all()
+        if hold is not None:
+            ctl.speed_limit = None
         return self.report(run, settled, timed_out, targets)
 
     # ------------------------------------------------------------------ control ticks

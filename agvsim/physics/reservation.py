@@ -12,6 +12,11 @@ up its move; what it does next is its policy's choice (the world shows it the he
 in the same tick for one free cell go to the lowest AGV index (deterministic). The footprint is
 the circle that holds the chassis in any orientation (``AGVConfig.footprint_radius``), so a cell
 is released once that circle no longer overlaps the cell's square.
+
+:class:`Headway` applies the same tokens within one lock-step macro-step: the grid's rule lets an
+AGV follow into a cell whose AGV leaves it in the same step, and a follower that drove at once
+would rear-end a leader still turning in place or pulling away; it holds still until the leader's
+footprint has left the cell, so lock-step physics carries out the grid's moves without contact.
 """
 
 from __future__ import annotations
@@ -117,3 +122,34 @@ class ReservationTable:
     def held(self, agv: int) -> np.ndarray:
         """Cells whose token AGV ``agv`` holds, ascending."""
         return np.flatnonzero(self.holder == agv)
+
+
+class Headway:
+    """Holds lock-step followers until their leaders have left (module docstring).
+
+    Args:
+        table: The warehouse's tokens (reset here: every AGV holds the cell it starts on).
+        cells: ``[n]`` cells the moves start from.
+        targets: ``[n]`` cells the moves end on (the grid's referee has made them distinct).
+    """
+
+    def __init__(self, table: ReservationTable, cells: np.ndarray, targets: np.ndarray):
+        self.table, self.targets = table, np.asarray(targets, dtype=np.int64)
+        cells = np.asarray(cells, dtype=np.int64)
+        table.reset(cells)
+        self.waiting = (self.targets != cells) & np.isin(self.targets, cells)
+        """``[n]`` followers still waiting for their target cell's token."""
+
+    @classmethod
+    def needed(cls, table: ReservationTable, cells: np.ndarray, targets: np.ndarray) -> Headway | None:
+        """A headway for these moves, or None when no move enters a cell an AGV starts on."""
+        headway = cls(table, cells, targets)
+        return headway if headway.waiting.any() else None
+
+    def caps(self, xy: np.ndarray) -> np.ndarray:
+        """``[n]`` speed caps for the next tick given the AGV centres ``xy`` ``[n, 2]``: 0 for a
+        follower whose leader's footprint still overlaps its target cell, else no cap."""
+        self.table.release(xy, self.targets)
+        if self.waiting.any():
+            self.waiting &= ~self.table.request(self.waiting, self.targets)
+        return np.where(self.waiting, 0.0, np.inf)

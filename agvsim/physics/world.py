@@ -5,7 +5,11 @@ observation, masks, reward, metrics: one implementation), with two things replac
 
 - **moves** (:meth:`PhysicsCore._move`): the same traffic rule decides which moves may go (so the
   fleet never plans a collision), then the grid-action controllers drive the AGVs there in
-  MuJoCo until every AGV has settled or the macro-step times out. Where each AGV *is* afterwards
+  MuJoCo until every AGV has settled or the macro-step times out. The rule lets an AGV follow
+  into a cell whose AGV leaves it in the same step; with ``headway`` (the default) the follower
+  holds still until that AGV's footprint has left the cell
+  (:class:`~agvsim.physics.reservation.Headway`), so it does not rear-end a leader that turns in
+  place or pulls away, and the grid's moves are carried out as the grid decided them. Where each AGV *is* afterwards
   comes from its continuous pose (the cell its centre is in), not from the plan. Contacts read
   from MuJoCo during the macro-step refuse the move for the reward: a contact with another AGV
   counts as a conflict and one with a shelf, pillar, conveyor or wall as an obstacle hit, so
@@ -70,10 +74,12 @@ class PhysicsCore(GridCore):
         physics: PhysicsConfig | None = None,
         traffic_control: bool = True,
         sense_range: float = 0.6,
+        headway: bool = True,
     ):
         super().__init__(layout, config, n_envs=1, autoreset=False)
         self.physics = physics or PhysicsConfig()
         self.traffic_control = traffic_control
+        self.headway = headway
         self.sense_range = sense_range * self.physics.cell_size
         self.driver = PhysicsDriver(
             layout, self.n_agvs, self.physics, start_cells=self.start_cells[: self.n_agvs]
@@ -150,7 +156,7 @@ class PhysicsCore(GridCore):
             _, planned, static_hit = self._plan(a, waited)
             refused = np.zeros_like(planned)
         commanded = np.where(planned, a, Move.WAIT)[0]
-        report = self.driver.macro_step(commanded, current_cells=pos[0])
+        report = self.driver.macro_step(commanded, current_cells=pos[0], headway=self.headway)
         self.last_report = report
         believed = report.cells if not self.physics.fidelity.pose else self.driver.believed_cells()
         new_pos = self._grid_cells(believed, pos[0])[None, :]
