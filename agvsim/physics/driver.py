@@ -271,8 +271,10 @@ class PhysicsDriver:
             timeout_s: Simulated-time limit (default ``cfg.controller.timeout_s``).
             current_cells: Cells the moves start from (default: the previous targets).
             headway: An AGV moving into a cell another one starts on holds still until that
-                one's footprint has left it (:class:`~agvsim.physics.reservation.Headway`); the
-                moves of a step without followers run as without it.
+                one's footprint has left it (:class:`~agvsim.physics.reservation.Headway`), and
+                the timeout counts again from each follower's start, so a chain of followers
+                has the time it needs (a cycle of them, which can never start, times out as
+                any step); the moves of a step without followers run as without it.
 
         Raises:
             PhysicsError: the simulation diverged (names the AGV and time).
@@ -285,14 +287,19 @@ class PhysicsDriver:
         run = self.begin()
         hold = Headway.needed(self._tokens, starts, targets) if headway else None
         timed_out = True
-        for _ in range(max(1, int(np.ceil(timeout / tick - 1e-9)))):
+        limit = max(1, int(np.ceil(timeout / tick - 1e-9)))
+        tick_no, end = 0, limit
+        while tick_no < end:
             if hold is not None:
                 ctl.speed_limit = hold.caps(run.xy.T)
+                if hold.released:  # a follower starts now: it has the whole timeout from here
+                    end = max(end, tick_no + limit)
             wheels, settled = self.control(run)
             if settled.all():
                 timed_out = False
                 break
             self.advance(run, wheels)
+            tick_no += 1
         else:
             x, y, yaw, speed, yaw_rate = run.state
             bx, by, byaw = self.fidelity.believe(x, y, yaw)

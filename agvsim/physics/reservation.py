@@ -139,6 +139,8 @@ class Headway:
         table.reset(cells)
         self.waiting = (self.targets != cells) & np.isin(self.targets, cells)
         """``[n]`` followers still waiting for their target cell's token."""
+        self.released = False
+        """A follower got its token in the last :meth:`caps`."""
 
     @classmethod
     def needed(cls, table: ReservationTable, cells: np.ndarray, targets: np.ndarray) -> Headway | None:
@@ -150,6 +152,9 @@ class Headway:
         """``[n]`` speed caps for the next tick given the AGV centres ``xy`` ``[n, 2]``: 0 for a
         follower whose leader's footprint still overlaps its target cell, else no cap."""
         self.table.release(xy, self.targets)
+        self.released = False
         if self.waiting.any():
-            self.waiting &= ~self.table.request(self.waiting, self.targets)
+            granted = self.table.request(self.waiting, self.targets)
+            self.released = bool(granted.any())
+            self.waiting &= ~granted
         return np.where(self.waiting, 0.0, np.inf)

@@ -45,3 +45,18 @@ def test_a_step_without_followers_is_the_same_bit_for_bit(moves):
     plain, m_plain = step(False, [(3, 1), (3, 4)], moves)
     held, m_held = step(True, [(3, 1), (3, 4)], moves)
     assert np.array_equal(plain.poses(), held.poses()) and repr(m_plain) == repr(m_held)
+
+
+def test_a_chain_of_followers_gets_the_timeout_from_each_start():
+    """Four AGVs nose to tail, the head turning off: each waits for the one ahead, so the last
+    starts seconds late; the timeout counts from each start, and every one of them arrives."""
+    from agvsim.physics.driver import PhysicsDriver
+
+    cells = np.array([SMALL.cell(3, c) for c in range(1, 5)])
+    moves = np.array([E, E, E, S])
+    driver = PhysicsDriver(SMALL, 4, start_cells=cells)
+    driver.reset(cells, np.zeros(4))
+    report = driver.macro_step(moves, timeout_s=4.0, current_cells=cells, headway=True)
+    assert report.settled.all() and not report.timed_out and report.time_s > 4.0
+    assert report.contact_ticks.sum() == 0
+    assert report.cells.tolist() == [*cells[1:].tolist(), SMALL.cell(4, 4)]
