@@ -2,7 +2,7 @@
 # Retrain the shipped checkpoints from their configs and write them to assets/checkpoints/,
 # so a user can evaluate and render a trained fleet without training first:
 #   training/ship_checkpoints.sh      (from anywhere; about 7 minutes per config on 2 cores,
-#   the fleet-scale one about 25)
+#   the fleet-scale ones about 25 and 60)
 # AGVSIM and PYTHON override the command and interpreter (default .venv/bin/agvsim, .venv/bin/python). Each run trains runs/<name>/ afresh
 # (same config and seed: the same weights), then its checkpoint.pt is copied to
 # assets/checkpoints/<name>.pt without the per-episode history ('rows', over 1 MB for 6000
@@ -41,3 +41,6 @@ done
 # The fleet-scale policy (README "Fleet-scale policy"): its last policy (best.pt, the best sum of
 # rewards of its evaluations, delivered half as many tasks), about 26 minutes on 2 cores.
 ship fleet-local-curriculum checkpoint.pt fleet-local-lstm
+# The fleet-scale policy trained behind the PIBT collision shield (docs/fleet.md, "Training behind
+# the shield"): its best.pt, the best greedy shielded evaluation of 128 AGVs on warehouse-10x10.
+ship fleet-local-shielded-noim best.pt fleet-shielded-lstm

@@ -21,7 +21,11 @@ GENERALIST_10 = CHECKPOINTS / "generalist-10agv-lstm.pt"
 LIFELONG_5 = CHECKPOINTS / "lifelong-5agv-lstm.pt"
 LIFELONG_10 = CHECKPOINTS / "lifelong-10agv-lstm.pt"
 FLEET = CHECKPOINTS / "fleet-local-lstm.pt"
-SHIPPED_FROM = {"fleet-local-lstm": "fleet-local-curriculum"}
+SHIELDED = CHECKPOINTS / "fleet-shielded-lstm.pt"
+SHIPPED_FROM = {
+    "fleet-local-lstm": "fleet-local-curriculum",
+    "fleet-shielded-lstm": "fleet-local-shielded-noim",
+}
 """Shipped checkpoints whose config has another name (the ship script's ``ship CONFIG FILE TARGET``)."""
 
 # Greedy tasks delivered over episodes 0-3 of seed 12345 (20 tasks in all), with a margin below
@@ -33,6 +37,10 @@ MIN_TASKS_10 = 30
 # checkpoints deliver 61 (5 AGVs) and 86 (10 AGVs), shortest-path 45 and 47.
 MIN_LIFELONG_5 = 55
 MIN_LIFELONG_10 = 75
+# Behind its shield, lifelong, 60 steps, episode 0 of seed 12345: the shipped fleet-shielded
+# checkpoint delivers 9 with 10 AGVs on warehouse-10x10 and 36 with 40 on family:heldout:7 (PIBT: 9 and 38).
+MIN_SHIELDED_10 = 7
+MIN_SHIELDED_40 = 30
 
 
 def test_generalist_5agv_is_small_and_loads_as_an_actor():
@@ -78,6 +86,36 @@ def test_fleet_checkpoint_delivers_on_layouts_and_fleets_it_never_trained_on(cap
     assert out["runs"]["greedy"][0]["obstacle_hits"] == 0
 
 
+@pytest.mark.slow
+# Lifelong, 60 steps, episode 0 of seed 12345, behind the shield it trained behind (patience 0):
+# see MIN_SHIELDED_10 and MIN_SHIELDED_40; family:heldout:7 is a layout family it never trained on.
+@pytest.mark.parametrize(
+    ("layout", "n_agvs", "least"),
+    [("warehouse-10x10", 10, MIN_SHIELDED_10), ("family:heldout:7", 40, MIN_SHIELDED_40)],
+)
+def test_shielded_fleet_checkpoint_delivers_behind_its_shield(capsys, layout, n_agvs, least):
+    from agvsim.execution.shield import trained_patience
+
+    assert SHIELDED.stat().st_size < 5_000_000
+    assert trained_patience(resolve_actor(checkpoint=SHIELDED).actor) == 0
+    argv = [
+        "evaluate",
+        "--checkpoint",
+        str(SHIELDED),
+        "--layout",
+        layout,
+        "--n-agvs",
+        str(n_agvs),
+        "--shield",
+        "pibt",
+    ]
+    argv += ["--lifelong", "--max-steps", "60", "--episodes", "1", "--seed", "12345", "--json"]
+    assert main(argv) == 0
+    greedy = json.loads(capsys.readouterr().out)["runs"]["greedy"][0]
+    assert greedy["tasks_done"] >= least
+    assert greedy["conflicts"] == 0 and greedy["obstacle_hits"] == 0
+
+
 def test_generalist_5agv_renders(capsys, tmp_path):
     from agvsim.render import read_video
 
@@ -93,7 +131,7 @@ def test_every_shipped_checkpoint_is_regenerated_by_the_ship_script():
 
     script = (ROOT / "training" / "ship_checkpoints.sh").read_text(encoding="utf-8")
     shipped = sorted(CHECKPOINTS.glob("*.pt"))
-    assert GENERALIST_5 in shipped and GENERALIST_10 in shipped and FLEET in shipped
+    assert GENERALIST_5 in shipped and GENERALIST_10 in shipped and FLEET in shipped and SHIELDED in shipped
     for path in shipped:
         assert path.stem in script
         config = SHIPPED_FROM.get(path.stem, path.stem)
