@@ -169,13 +169,8 @@ def test_rows_copied_from_renders_pass_only_right_under_a_mark_naming_a_file_the
 
 # ---------------------------------------------------------------------- the docs
 def _pages() -> list:
-    """Each page its own case, so that one page being rewritten (docs/fleet.md) hides no other."""
-    lead = pytest.mark.xfail(strict=False, reason="lead editing")
-    return [
-        pytest.param(path, id=name, marks=[lead] if name == "docs/fleet.md" else [])
-        for path in doc_files()
-        for name in [path.relative_to(ROOT).as_posix()]
-    ]
+    """Each page its own case, so that a failure names the page it is on and hides no other."""
+    return [pytest.param(path, id=path.relative_to(ROOT).as_posix()) for path in doc_files()]
 
 
 @pytest.mark.parametrize("path", _pages())
