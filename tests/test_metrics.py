@@ -77,3 +77,12 @@ def test_nan_mean_keeps_each_callers_order_of_summation():
         assert math.isnan(nan_mean([]))
     with pytest.raises(ValueError, match="summation must be one of numpy, sequential, in-place"):
         nan_mean([1.0], "pairwise")
+
+
+def test_physics_metrics_count_every_contact_kind_the_physics_index_has():
+    from agvsim.metrics import PHYSICS_METRICS
+    from agvsim.physics import PHYSICAL_METRICS
+    from agvsim.physics.index import CONTACT_KINDS
+
+    assert PHYSICAL_METRICS is PHYSICS_METRICS  # one list, not two kept in step by hand
+    assert [m for m in PHYSICS_METRICS if m.startswith("contacts_")] == [f"contacts_{k}" for k in CONTACT_KINDS]

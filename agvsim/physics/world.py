@@ -30,20 +30,14 @@ import numpy as np
 from ..grid import GridConfig, GridCore
 from ..grid.lifecycle import LEG2
 from ..layout import Layout
+from ..metrics import PHYSICS_METRICS
 from ..moves import N_MOVES, Move
 from .config import PhysicsConfig
 from .driver import MacroReport, PhysicsDriver
 from .index import CONTACT_KINDS
 
-PHYSICAL_METRICS = (
-    "distance_driven",
-    "sim_time",
-    "energy",
-    "timeouts",
-    "min_clearance",
-    "min_box_gap",
-) + tuple(f"contacts_{kind}" for kind in CONTACT_KINDS)
-"""Episode metrics the physics world adds to the grid world's."""
+PHYSICAL_METRICS = PHYSICS_METRICS
+"""Episode metrics the physics world adds to the grid world's (one list, :mod:`agvsim.metrics`'s)."""
 
 # Chassis directions (front, back, left, right) as world moves, for a chassis facing east (yaw 0);
 # each quarter turn counter-clockwise rotates them north -> west -> south -> east.
