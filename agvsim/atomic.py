@@ -61,6 +61,14 @@ def read_bytes(path: Path, what: str, error: type[Exception]) -> bytes:
         raise error(f"{path}: cannot read {what}: {err.strerror or err}") from None
 
 
+def read_text(path: Path, what: str, error: type[Exception]) -> str:
+    """The UTF-8 text of ``path``, or one line of ``error`` naming the file (as :func:`read_bytes`)."""
+    try:
+        return read_bytes(path, what, error).decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise error(f"{path}: cannot read {what}: {err}") from None
+
+
 class OutputError(ValueError):
     """An output path that cannot be written; one line naming the flag and the path."""
 

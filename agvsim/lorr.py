@@ -26,6 +26,7 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
+from .atomic import read_text
 from .layout import Layout, LayoutError, load_layout
 from .layout.cells import where
 
@@ -252,12 +253,7 @@ class _Fields:
 
 
 def _read_json(path: Path):
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise LorrError(f"{path}: problem file not found") from None
-    except (OSError, UnicodeDecodeError) as err:
-        raise LorrError(f"{path}: cannot read problem file: {err}") from None
+    text = read_text(path, "problem file", LorrError)
     try:
         return json.loads(text)
     except json.JSONDecodeError as err:

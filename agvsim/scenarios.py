@@ -59,6 +59,7 @@ from typing import Literal
 
 import numpy as np
 
+from .atomic import read_text
 from .episode import Hook
 from .tasks import INBOUND, OUTBOUND
 from .typed import ConfigError, read, setting, show
@@ -172,13 +173,7 @@ class ScenarioFile:
 def load(path: str | Path) -> ScenarioFile:
     """Read and check a scenario file; a bad one raises one :class:`ScenarioError` line."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ScenarioError(f"{path}: scenario file not found") from None
-    except (OSError, UnicodeDecodeError) as err:
-        raise ScenarioError(f"{path}: cannot read scenario file: {err}") from None
-    return loads(text, path)
+    return loads(read_text(path, "scenario file", ScenarioError), path)
 
 
 def loads(text: str, path: str | Path = "<scenario>") -> ScenarioFile:
