@@ -537,14 +537,20 @@ def training_markdown(root: Path, quick: bool) -> str:
 
 
 # ---------------------------------------------------------------------- compare
+CLOCK_FREE = ("shortest-path", "pibt")
+"""The planners of the quick comparison: ``prioritised`` and ``cbs`` fall back to a simpler plan
+when their time limit runs out, so on a loaded machine their rows change from run to run."""
+
+
 def compare_config(quick: bool, folder: Path = CHECKPOINTS) -> CompareConfig:
     """The committed comparison: paper, warehouse-10x10 and the held-out warehouse at 5, 10 and 50
     AGVs with every shipped checkpoint, the defaults otherwise (README "Best known score, comparison")."""
     checkpoints = tuple(str(p) for p in shipped_checkpoints(folder))
-    if quick:
+    if quick:  # only planners without a wall-clock limit, so two quick runs agree on a busy machine
         return CompareConfig(
             layouts=("paper",), fleets=(5,), checkpoints=checkpoints, episodes=1, max_steps=40,
-            lifelong_steps=60, sweep_fleets=(10,), sweep_steps=40,
+            lifelong_steps=60, sweep_fleets=(10,), sweep_steps=40, planners=CLOCK_FREE,
+            sweep_planners=CLOCK_FREE,
         )  # fmt: skip
     return CompareConfig(
         layouts=("paper", "warehouse-10x10", HELDOUT), fleets=(5, 10, 50), checkpoints=checkpoints
