@@ -205,7 +205,9 @@ def check_options(cfg: TrainConfig, where: str | None = None) -> None:
     if (cfg.imitate_rounds or cfg.imitate_stages) and cfg.imitate is None:
         field_name = "imitate_rounds" if cfg.imitate_rounds else "imitate_stages"
         raise ConfigError(
-            ": DAgger rounds and stage imitation need imitate = a planner", field=field_name, where=where
+            ": DAgger rounds and stage imitation need a planner to imitate (imitate, e.g. pibt)",
+            field=field_name,
+            where=where,
         )
     if cfg.imitate_stages and not cfg.curriculum.active:
         raise ConfigError(
