@@ -31,8 +31,8 @@ Then the scalars, each meaningful at any size:
 
 The flat vector is the map, channel-major (``[channels, window, window]`` row-major), then the
 scalars, so rollout buffers keep their ``[.., n_agvs, dim]`` shape and the network reshapes.
-Windows are gathered for every env and AGV at once from a padded grid with precomputed index
-offsets; the action mask is the paper observer's (:func:`agvsim.observation.blocked_moves`).
+Windows are gathered for every env and AGV at once from padded planes, as slices of a sliding-window
+view (each window's rows copied whole); the action mask is the paper observer's (:func:`agvsim.observation.blocked_moves`).
 """
 
 from __future__ import annotations
@@ -40,6 +40,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
 
 from .layout import UNREACHABLE, Layout
 from .moves import DELTAS, DIRECTIONS, N_MOVES
@@ -93,23 +94,25 @@ class LocalObserver:
         r = window // 2
         self.radius = r
         h, w = layout.height, layout.width
-        self.padded_width = w + 2 * r
-        self.padded_cells = (h + 2 * r) * self.padded_width
-        rows, cols = np.divmod(np.arange(layout.n_cells), w)
-        self.pad_of = (rows + r) * self.padded_width + (cols + r)  # [cells] padded index
-        d = np.arange(-r, r + 1)
-        self.offsets = (d[:, None] * self.padded_width + d[None, :]).reshape(-1)  # [window^2]
-        self.centre = len(self.offsets) // 2
-        cell_of = np.full(self.padded_cells, -1, dtype=np.int64)
-        cell_of[self.pad_of] = np.arange(layout.n_cells)
-        self.cell_of = cell_of  # [padded] cell, -1 beyond the edge
-        static = np.zeros((_STATIC, self.padded_cells), dtype=np.float32)
+        self.layout_shape, self.padded_shape = (h, w), (h + 2 * r, w + 2 * r)
+        self.top, self.left = np.divmod(np.arange(layout.n_cells), w)
+        """Each cell's window corner in the padded grid (a cell's own row and column: the padding)."""
+        self.centre = window * window // 2
+        inner = (slice(r, r + h), slice(r, r + w))
+        cell_of = np.full(self.padded_shape, -1, dtype=np.int64)
+        cell_of[inner] = np.arange(layout.n_cells).reshape(h, w)
+        self.cell_of = cell_of  # [padded rows, padded cols] cell, -1 beyond the edge
+        self.inner = inner
+        static = np.zeros((_STATIC, *self.padded_shape), dtype=np.float32)
         static[0] = 1.0
-        static[0, self.pad_of] = ~layout.passable
+        static[(0, *inner)] = ~layout.passable.reshape(h, w)
         cells = np.arange(layout.n_cells)
         for k, move in enumerate(DIRECTIONS):
-            static[1 + k, self.pad_of] = layout.next_cell[:, move] != cells
+            static[(1 + k, *inner)] = (layout.next_cell[:, move] != cells).reshape(h, w)
         self.static = static
+        self._static_windows = self._windows(static)
+        self._cell_windows = self._windows(cell_of)
+        self._planes: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self.next_cell = layout.next_cell
         self.slot = layout.target_slot
         self.fields = layout.fields
@@ -117,6 +120,22 @@ class LocalObserver:
         self.deltas = DELTAS.astype(np.float32)
         self.distances = Euclidean(layout)
         """Straight-line distances (the world's ``r_g`` progress reads them, not the observation)."""
+
+    def _windows(self, plane: np.ndarray) -> np.ndarray:
+        """``[..., padded rows, padded cols] -> [..., rows, cols, window, window]``: every cell's
+        window of ``plane`` as a view (no copy); indexing it with window corners copies each
+        window's rows whole, several times faster than gathering its cells one by one."""
+        side = self.spec.window
+        return sliding_window_view(plane, (side, side), axis=(-2, -1))
+
+    def _plane(self, n_envs: int) -> tuple[np.ndarray, np.ndarray]:
+        """A padded float32 scratch plane per env (``[E, padded rows, padded cols]``, its padding
+        0) and its windows, kept per env count: allocating them each step costs more than the
+        gather at small fleets."""
+        if n_envs not in self._planes:
+            plane = np.zeros((n_envs, *self.padded_shape), dtype=np.float32)
+            self._planes[n_envs] = plane, self._windows(plane)
+        return self._planes[n_envs]
 
     def observe(
         self,
@@ -134,34 +153,32 @@ class LocalObserver:
         its task phase (None: all idle).
         """
         n_envs, n = pos.shape
-        spec, r, area = self.spec, self.radius, len(self.offsets)
+        spec, r = self.spec, self.radius
         obs = np.zeros((n_envs, n, spec.dim), dtype=np.float32)
-        grid = obs[..., : spec.map_dim].reshape(n_envs, n, spec.channels, area)
-        idx = self.pad_of[pos][..., None] + self.offsets  # [E, N, area] padded indices
-        grid[:, :, :_STATIC] = np.moveaxis(self.static[:, idx], 0, 2)
-        env_base = (np.arange(n_envs) * self.padded_cells)[:, None, None]
-        flat_idx = idx + env_base
+        grid = obs[..., : spec.map_dim].reshape(n_envs, n, spec.channels, spec.window, spec.window)
+        top, left = self.top[pos], self.left[pos]  # [E, N] window corners in the padded grid
+        env = np.arange(n_envs)[:, None]
+        grid[:, :, :_STATIC] = np.moveaxis(self._static_windows[:, top, left], 0, 2)
+        plane, windows = self._plane(n_envs)
         # Other AGVs: the occupancy, padded, gathered; the AGV's own cell is not another AGV.
-        occ = np.zeros((n_envs, self.padded_cells), dtype=np.float32)
-        occ[:, self.pad_of] = occupied
-        agv = occ.reshape(-1)[flat_idx]
-        agv[..., self.centre] = 0.0
-        grid[:, :, _AGV] = agv
+        plane[(slice(None), *self.inner)] = occupied.reshape(n_envs, *self.layout_shape)
+        grid[:, :, _AGV] = windows[env, top, left]
+        grid[:, :, _AGV, r, r] = 0.0
         if heading is not None:
-            at = (self.pad_of[pos] + env_base[..., 0]).reshape(-1)
-            delta = self.deltas[np.asarray(heading).reshape(-1)]
+            delta = self.deltas[np.asarray(heading)]  # [E, N, 2]
+            rows, cols = top + r, left + r  # the AGVs' own cells, padded
             for k in range(2):
-                plane = np.zeros(n_envs * self.padded_cells, dtype=np.float32)
-                plane[at] = delta[:, k]
-                grid[:, :, _HEAD + k] = plane[flat_idx]
+                plane.fill(0.0)
+                plane[env, rows, cols] = delta[..., k]
+                grid[:, :, _HEAD + k] = windows[env, top, left]
         # Cost to go: path moves from each window cell to the AGV's target, relative to its own.
-        slot = self.slot[target][..., None]  # [E, N, 1]
-        cells = self.cell_of[idx]
+        slot = self.slot[target][..., None, None]  # [E, N, 1, 1]
+        cells = self._cell_windows[top, left]  # [E, N, window, window]
         inside = cells >= 0
-        dist = self.fields.lookup(slot, np.where(inside, cells, pos[..., None])).astype(np.int64)
-        own = self.fields.lookup(slot[..., 0], pos).astype(np.int64)  # [E, N]
-        far = (dist == UNREACHABLE) | ~inside | (own == UNREACHABLE)[..., None]
-        cost = np.clip((dist - own[..., None]) / r, -1.0, 1.0)
+        dist = self.fields.lookup(slot, np.where(inside, cells, pos[..., None, None])).astype(np.int64)
+        own = self.fields.lookup(slot[..., 0, 0], pos).astype(np.int64)  # [E, N]
+        far = (dist == UNREACHABLE) | ~inside | (own == UNREACHABLE)[..., None, None]
+        cost = np.clip((dist - own[..., None, None]) / r, -1.0, 1.0)
         cost[far] = 1.0
         grid[:, :, _COST] = cost
         # Scalars.
@@ -169,7 +186,7 @@ class LocalObserver:
         blocked = blocked_moves(nxt, occupied, sensed)
         s = obs[..., spec.map_dim :]
         s[..., 0:4] = blocked
-        step = self.fields.lookup(slot, nxt).astype(np.int64) - own[..., None]
+        step = self.fields.lookup(slot[..., 0], nxt).astype(np.int64) - own[..., None]
         progress = np.clip(step, -1, 1).astype(np.float32)
         progress[(own[..., None] == UNREACHABLE) | (step > 1)] = 1.0
         s[..., 4:9] = progress

@@ -121,13 +121,11 @@ class PIBTResolver:
                 continue
             fleet, table = self.pibt[e], self._next[pos[e]]  # [N, 5]: the cell each move leads to
             cells, goals = pos[e].tolist(), target[e].tolist()
-            stuck = (self.waited[e] >= patience).tolist()
-            orders = [
-                self._candidates(
-                    cells[i], table[i], ranked[e, i], mask[e, i], fleet.graph.dist(goals[i]), stuck[i]
-                )
-                for i in range(len(cells))
-            ]
+            orders, pushes = self._orders(pos[e], table, ranked[e], mask[e])
+            stuck = self.waited[e] >= patience
+            for i, push in pushes.items():
+                dist = fleet.graph.dist(goals[i])
+                orders[i] = self._with_pushes(orders[i], push, bool(stuck[i]), cells[i], dist)
             fixed = {i: cells[i] for i in np.flatnonzero(held[e]).tolist()}
             moves[e] = (table == np.asarray(fleet.step(cells, goals, orders, fixed))[:, None]).argmax(axis=1)
             waiting = on_duty[e] & (moves[e] == _WAIT) & (pos[e] != target[e])
@@ -135,25 +133,36 @@ class PIBTResolver:
             self.changed += int(((moves[e] != ranked[e, :, 0]) & ~held[e]).sum())
         return moves
 
-    def _candidates(self, cell: int, table, ranked, mask, dist: list[int], stuck: bool) -> list[int]:
-        """One AGV's distinct next cells in its order (module docstring, Candidates)."""
-        allowed, pushes = [], []
-        for move in ranked.tolist():
-            nxt = int(table[move])
-            if mask[move]:
-                allowed.append(nxt)
-            elif self.follow and nxt != cell and nxt not in pushes:
-                pushes.append(nxt)
-        pushes.sort(key=dist.__getitem__)  # stable: equally near by the policy's order
+    def _orders(self, pos, table, ranked, mask) -> tuple[list[list[int]], dict[int, list[int]]]:
+        """Every AGV's candidate cells of one env (module docstring, Candidates), for the whole
+        fleet at once: the cells of its allowed moves in its order, and the masked moves into
+        another AGV's cell (pushes) of each AGV that has any (``{agv: cells}``, in its order), for
+        :meth:`_with_pushes` to add."""
+        nxt = np.take_along_axis(table, ranked, axis=1)  # [N, 5] the cell of each move, in order
+        allowed = np.take_along_axis(mask, ranked, axis=1) != 0
+        orders = [[c for c in row if c >= 0] for row in np.where(allowed, nxt, -1).tolist()]
+        for i, order in enumerate(orders):
+            if len(set(order)) < len(order):  # moves that lead nowhere (no masks): the cell once
+                orders[i] = list(dict.fromkeys(order))
+        if not self.follow:
+            return orders, {}
+        push = ~allowed & (nxt != pos[:, None])
+        cells = np.where(push, nxt, -1)
+        rows = np.flatnonzero(push.any(axis=1)).tolist()
+        return orders, {i: [c for c in cells[i].tolist() if c >= 0] for i in rows}
+
+    @staticmethod
+    def _with_pushes(order: list[int], pushes: list[int], stuck: bool, cell: int, dist: list[int]) -> list[int]:
+        """``order`` (an AGV's allowed cells) with its ``pushes`` after them, nearest its target
+        first (ties in the policy's order); an AGV that is ``stuck`` tries the pushes that bring
+        it nearer its target just before waiting."""
+        cells = sorted(pushes, key=dist.__getitem__)  # stable: equally near by the policy's order
         if stuck:  # push on towards the target rather than wait again
-            nearer = [c for c in pushes if dist[c] < dist[cell]]
-            k = allowed.index(cell)
-            allowed[k:k] = nearer
-        out = []
-        for nxt in allowed + pushes:
-            if nxt not in out:
-                out.append(nxt)
-        return out
+            nearer = [c for c in cells if dist[c] < dist[cell]]
+            k = order.index(cell)
+            order = order[:k] + nearer + order[k:]
+            cells = [c for c in cells if c not in nearer]
+        return order + cells
 
 
 def rank_moves(probabilities: np.ndarray, first: np.ndarray | None = None) -> np.ndarray:

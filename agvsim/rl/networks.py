@@ -157,10 +157,12 @@ class GroupLSTM(nn.Module):
         its backward would zero-fill a full-size gradient per step), or the slots of
         :class:`EpisodeWindows`.
         """
-        g, b = x_gates[0].shape[:2]
-        h = x_gates[0].new_zeros(g, b, self.hidden)
-        c = torch.zeros_like(h)
-        for x_step in x_gates:
+        # The first step starts from the zero state: no recurrent product and no forget gate,
+        # the same numbers (0 + x is x) for one matrix product less per window.
+        i, _, cell, o = x_gates[0].chunk(4, dim=-1)
+        c = torch.sigmoid(i) * torch.tanh(cell)
+        h = torch.sigmoid(o) * torch.tanh(c)
+        for x_step in x_gates[1:]:
             gates = torch.baddbmm(x_step, h, self.w_rec)
             i, f, cell, o = gates.chunk(4, dim=-1)
             c = torch.sigmoid(f) * c + torch.sigmoid(i) * torch.tanh(cell)
