@@ -152,7 +152,9 @@ class PIBTResolver:
         return orders, {i: [c for c in cells[i].tolist() if c >= 0] for i in rows}
 
     @staticmethod
-    def _with_pushes(order: list[int], pushes: list[int], stuck: bool, cell: int, dist: list[int]) -> list[int]:
+    def _with_pushes(
+        order: list[int], pushes: list[int], stuck: bool, cell: int, dist: list[int]
+    ) -> list[int]:
         """``order`` (an AGV's allowed cells) with its ``pushes`` after them, nearest its target
         first (ties in the policy's order); an AGV that is ``stuck`` tries the pushes that bring
         it nearer its target just before waiting."""
