@@ -167,11 +167,16 @@ def _layout(record: dict, path: Path) -> Layout:
 
 # ---------------------------------------------------------------------- restoring state
 def check_fits(saved: TrainConfig, run: TrainConfig, path: str | Path) -> None:
-    """The checkpoint's network must be the run's: the same method and fleet size."""
-    if (saved.method, saved.grid.n_agvs) != (run.method, run.grid.n_agvs):
+    """The checkpoint's network must be the run's: the same method and observation and, for the
+    paper's observation (whose network has a fleet-size dimension), the same fleet size; a network
+    on the ``local`` observation runs any fleet (its window must match: :func:`load_weights`)."""
+    if (saved.method, saved.grid.obs) != (run.method, run.grid.obs) or (
+        run.grid.obs == "paper" and saved.grid.n_agvs != run.grid.n_agvs
+    ):
         raise CheckpointError(
-            f"{path}: checkpoint is for method '{saved.method}' with {saved.grid.n_agvs} AGVs, "
-            f"but the run uses '{run.method}' with {run.grid.n_agvs}"
+            f"{path}: checkpoint is for method '{saved.method}' with {saved.grid.n_agvs} AGVs "
+            f"(observation '{saved.grid.obs}'), but the run uses '{run.method}' with "
+            f"{run.grid.n_agvs} (observation '{run.grid.obs}')"
         )
 
 

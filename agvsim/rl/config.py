@@ -114,8 +114,9 @@ class TrainConfig:
     grid-trained checkpoint, see ``init``)."""
     init: str | None = setting(None, test=non_empty, says="a checkpoint file")
     """Start from this checkpoint's network weights (a fresh optimiser and run): fine-tuning a
-    grid-trained policy in ``async-grid`` or ``physics``. Its method, fleet size, network and
-    layout must be the run's."""
+    grid-trained policy in ``async-grid`` or ``physics``, or a fleet-scale one on another layout,
+    fleet or task mode. Its method, observation and network must be the run's, and for the paper's
+    observation its fleet size and layout too."""
     timing: AsyncGridConfig = field(default_factory=AsyncGridConfig)
     """Move durations and sensing noise of the ``async-grid`` world."""
     execution: Literal["async", "async-reserve"] = "async-reserve"

@@ -92,10 +92,11 @@ def build_world(cfg: TrainConfig, layout: Layout):
 
 
 def _initialise(net: ActorCritic, cfg: TrainConfig, layout: Layout) -> None:
-    """Load the weights of checkpoint ``cfg.init`` into ``net`` (``init``: fine-tuning)."""
+    """Load the weights of checkpoint ``cfg.init`` into ``net`` (``init``: fine-tuning; a paper-
+    observation network only on its own layout, a ``local`` one on any)."""
     data = load_checkpoint(cfg.init)
     check_fits(data["config"], cfg, cfg.init)
-    if layout_sha256(data["layout"]) != layout_sha256(layout):
+    if cfg.grid.obs == "paper" and layout_sha256(data["layout"]) != layout_sha256(layout):
         raise CheckpointError(
             f"{cfg.init}: init checkpoint was trained on layout '{data['layout'].name}', "
             f"the run uses '{layout.name}'"

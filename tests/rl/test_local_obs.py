@@ -172,3 +172,35 @@ def test_a_tiny_local_run_trains_and_runs_on_another_layout_and_fleet(tmp_path, 
     )
     assert main(["rollout", "--checkpoint", checkpoint, "--n-agvs", "500", "--episodes", "1"]) == 2
     assert "--n-agvs=500" in capsys.readouterr().err
+
+
+def test_a_local_checkpoint_fine_tunes_on_another_layout_fleet_and_task_mode(tmp_path, capsys):
+    """``init`` carries a fleet-scale network to any layout and fleet (the paper-episode fine-tune
+    of training/fleet-paper-episode.toml); a paper-observation one still refuses another fleet."""
+    base = ["--grid.max-steps", "12", "--n-envs", "2", "--episodes", "2", "--runs-dir", str(tmp_path)]
+    local = ["--grid.obs", "local", "--grid.obs-window", "5"]
+    assert main(["train", "--name", "a", "--layout", "small", *local, "--grid.n-agvs", "3", *base]) == 0
+    first = tmp_path / "a" / "checkpoint.pt"
+    tune = [
+        "--layout",
+        "paper",
+        "--grid.n-agvs",
+        "6",
+        "--grid.no-lifelong",
+        "--ppo.lr",
+        "1e-12",
+        "--seed",
+        "1",
+    ]
+    assert main(["train", "--name", "b", "--init", str(first), *local, *tune, *base]) == 0
+    before = torch.load(first, weights_only=True)["model"]
+    after = torch.load(tmp_path / "b" / "checkpoint.pt", weights_only=True)["model"]
+    assert all(torch.allclose(before[k], after[k], atol=1e-9) for k in before)  # the init's, not seed 1's
+    assert main(["train", "--name", "p", "--layout", "small", "--grid.n-agvs", "3", *base]) == 0
+    paper = str(tmp_path / "p" / "checkpoint.pt")
+    capsys.readouterr()
+    assert (
+        main(["train", "--name", "q", "--init", paper, "--layout", "small", "--grid.n-agvs", "4", *base]) == 2
+    )
+    err = capsys.readouterr().err.strip()
+    assert "checkpoint is for method 'lstm' with 3 AGVs (observation 'paper')" in err and "\n" not in err

@@ -181,7 +181,7 @@ def test_a_checkpoint_for_another_method_and_fleet_is_named(tmp_path, trained):
     assert_one_line(
         err,
         run_dir / "checkpoint.pt",
-        "checkpoint is for method 'lstm' with 2 AGVs, but the run uses 'mlp' with 3",
+        "checkpoint is for method 'lstm' with 2 AGVs (observation 'paper'), but the run uses 'mlp' with 3 (observation 'paper')",
     )
     Trainer(tiny(tmp_path, episodes=4), resume=True).close()  # moved folders resume (runs_dir may differ)
 
