@@ -125,7 +125,9 @@ def resolve_actor(
     """The actor of ``--policy`` or ``--checkpoint`` and the layout/config it runs in.
 
     With a checkpoint the policy is ignored and the checkpoint's own layout and grid config are
-    used: giving a different ``layout`` or ``config`` is refused. Without one, ``policy``
+    used: giving a different ``layout`` or ``config`` is refused, but for a ``local``-observation
+    checkpoint, which runs on the ``layout`` and ``config`` given (the config of its own
+    observation, e.g. from :func:`agvsim.runspec.move_checkpoint`). Without one, ``policy``
     (default ``random``) runs on ``layout`` (default ``paper``) and ``config`` (default
     ``GridConfig()``). ``greedy`` picks the checkpoint's mode (most likely move, or sampled).
     An ``actor`` given ready-made is used as it is, on ``layout`` and ``config`` (both needed).
@@ -139,6 +141,8 @@ def resolve_actor(
         config = config or GridConfig()
         return Resolved(make_actor(policy or "random", lay, config), lay, config)
     trained = load_checkpoint_actor(checkpoint, greedy=greedy)
+    if trained.config.obs == "local":  # no fleet or layout dimension: it runs where it is given
+        return _moved(trained, checkpoint, layout, config)
     if layout is not None and resolve_layout(layout) != trained.layout:
         raise ActorError(
             f"checkpoint {checkpoint} was trained on layout '{trained.layout.name}'; leave layout unset to use it"
@@ -146,6 +150,19 @@ def resolve_actor(
     if config is not None and config != trained.config:
         raise ActorError(f"checkpoint {checkpoint} carries its own grid config; leave config unset to use it")
     return trained
+
+
+def _moved(trained: Resolved, checkpoint, layout, config: GridConfig | None) -> Resolved:
+    """A ``local``-observation checkpoint on ``layout`` and ``config`` (each ``None``: its own);
+    a config of another observation is refused in one line."""
+    own = trained.config
+    if config is not None and (config.obs, config.obs_window) != (own.obs, own.obs_window):
+        raise ActorError(
+            f"checkpoint {checkpoint} reads the local observation of window {own.obs_window}; the grid "
+            f"config given has obs {config.obs!r}, window {config.obs_window}"
+        )
+    lay = trained.layout if layout is None else resolve_layout(layout)
+    return Resolved(trained.actor, lay, own if config is None else config)
 
 
 # ---------------------------------------------------------------------- built-in actors

@@ -384,8 +384,11 @@ class ValidateConfig:
 
     policy: str | None = None
     checkpoint: str | None = None
-    layout: str = "paper"
-    n_agvs: int = setting(5, ge=1)
+    layout: str | None = None
+    """The warehouse of a ``policy`` (None: ``paper``); a checkpoint plays on its own, but a
+    ``local``-observation one moves to the layout given."""
+    n_agvs: int | None = setting(None, ge=1)
+    """AGVs of a ``policy`` (None: 5); as ``layout`` for a checkpoint."""
     episodes: int = setting(5, ge=1)
     seed: int = setting(0, ge=0)
     scenario: str | None = None
@@ -498,9 +501,13 @@ def run_validation(cfg: ValidateConfig) -> dict:
     actor, layout, config = resolve_actor(  # a checkpoint is read here, once per process
         cfg.policy,
         cfg.checkpoint,
-        None if cfg.checkpoint else cfg.layout,
-        None if cfg.checkpoint else GridConfig(n_agvs=cfg.n_agvs),
+        None if cfg.checkpoint else cfg.layout or "paper",
+        None if cfg.checkpoint else GridConfig(n_agvs=cfg.n_agvs or 5),
     )
+    if cfg.checkpoint and config.obs == "local":  # a fleet-scale policy moves where it is asked
+        from .runspec import move_checkpoint
+
+        layout, config = move_checkpoint(layout, config, cfg.layout, n_agvs=cfg.n_agvs)
     if cfg.shield is not None:  # an unknown shield, a --policy or back-off beside it: refused here
         if cfg.backoff is not None:
             raise ValueError("--shield with --backoff: choose one (back-off's random moves undo the shield)")
@@ -510,7 +517,7 @@ def run_validation(cfg: ValidateConfig) -> dict:
     common = {
         "policy": cfg.policy,
         "checkpoint": cfg.checkpoint,
-        "layout": layout if cfg.checkpoint else cfg.layout,
+        "layout": layout if cfg.checkpoint else cfg.layout or "paper",
         "config": config,
         "episodes": cfg.episodes,
         "seed": cfg.seed,

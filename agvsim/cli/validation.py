@@ -44,7 +44,8 @@ def validate(
     renders/validate/NAME/: report.md, report.json, move_durations.png and a side-by-side video.
 
     Args:
-        checkpoint: A trained checkpoint (runs on its own layout and fleet).
+        checkpoint: A trained checkpoint (runs on its own layout and fleet; a local-observation
+            one on --layout and --n-agvs when given).
         policy: An actor name instead: shortest-path, pibt, prioritised, adg-prioritised, ...
         episodes: Seeded episodes per rung (episode k is episode k of --seed in every rung).
         seed: Seed of the task sets, the actor and the noise.
@@ -52,8 +53,9 @@ def validate(
         rungs: Rungs to run besides the grid world (default: all): async-grid lockstep async
             async-reserve sensor-noise actuator-noise variation; and, only when named, planar
             (async with the planar AGV model; with async too, the report compares the two).
-        layout: Preset name or layout file (with --policy; a checkpoint brings its own).
-        n_agvs: AGVs (with --policy; a checkpoint brings its own).
+        layout: Preset name or layout file (a checkpoint brings its own; a local-observation
+            one moves to this one).
+        n_agvs: AGVs (a checkpoint brings its own; a local-observation one takes this many).
         name: Report folder name (default: the checkpoint's file name or the policy).
         out_dir: Where report folders go.
         workers: Processes playing chunks of episodes at once (the same report for any number).
@@ -86,15 +88,16 @@ def validate(
     if checkpoint is None and policy is None:
         raise UsageError("validate needs --checkpoint F (a trained policy) or --policy NAME")
     one_actor(policy, checkpoint, default=None)
-    if checkpoint is not None:  # --layout and --n-agvs must fit it (the file is read once per process)
-        from ..runspec import resolve_run
+    where = {"layout": str(layout), "n_agvs": int(n_agvs)}
+    if checkpoint is not None:  # --layout and --n-agvs must fit it or move it (read once per process)
+        from ..runspec import is_default, resolve_run
 
-        resolve_run(checkpoint=checkpoint, layout=layout, n_agvs=n_agvs, movable=False)  # its own, even local
+        resolve_run(checkpoint=checkpoint, layout=layout, n_agvs=n_agvs)
+        where = {k: None if is_default(v) else where[k] for k, v in (("layout", layout), ("n_agvs", n_agvs))}
     cfg = ValidateConfig(
         policy=policy,
         checkpoint=None if checkpoint is None else str(checkpoint),
-        layout=str(layout),
-        n_agvs=int(n_agvs),
+        **where,
         episodes=episodes,
         seed=seed,
         scenario=None if scenario is None else str(scenario),

@@ -126,21 +126,16 @@ def render(
     if not 0 <= follow_agv < n_agvs and checkpoint is None:
         raise UsageError(f"--follow-agv must be an AGV from 0 to {n_agvs - 1}, got {follow_agv}")
     name = one_actor(policy, checkpoint)
-    if checkpoint is not None:  # the flags must fit it (agvsim.runspec); the file is read once per process
+    config = GridConfig(n_agvs=n_agvs, max_steps=max_steps, lifelong=lifelong)
+    lay = layout
+    if checkpoint is not None:  # the flags must fit it or move it (agvsim.runspec)
         from ..runspec import resolve_run
 
-        resolve_run(
-            checkpoint=checkpoint,
-            layout=layout,
-            n_agvs=n_agvs,
-            max_steps=max_steps,
-            lifelong=lifelong,
-            movable=False,  # a film plays a checkpoint on its own layout and fleet, even a local one
+        spec = resolve_run(
+            checkpoint=checkpoint, layout=layout, n_agvs=n_agvs, max_steps=max_steps, lifelong=lifelong
         )
-    config = (
-        None if checkpoint is not None else GridConfig(n_agvs=n_agvs, max_steps=max_steps, lifelong=lifelong)
-    )
-    lay = None if checkpoint is not None else layout
+        # A paper-observation checkpoint brings its own layout and fleet; a local one goes where asked.
+        lay, config = (spec.layout, spec.config) if spec.config.obs == "local" else (None, None)
     out = _writable_video(out or Path("renders") / f"{world}-rollout.mp4", gif)
     actor = None
     if execution is not None:  # the actor resolved here, to run it under the execution rule

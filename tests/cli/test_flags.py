@@ -228,8 +228,20 @@ def test_a_local_observation_checkpoint_takes_every_run_spec_flag(capsys, local_
 
 
 @pytest.mark.slow
-def test_validate_plays_a_local_checkpoint_on_its_own_layout_and_says_so(capsys, local_checkpoint):
-    line = refused(
-        capsys, "validate", "--checkpoint", str(local_checkpoint), "--layout", "small", "--no-video"
+def test_validate_and_render_move_a_local_checkpoint_where_asked(capsys, local_checkpoint, tmp_path):
+    """Its network has no layout or fleet dimension: --layout and --n-agvs move it in validate
+    and render too (a paper-observation checkpoint is refused, see the tests above)."""
+    moved = ["--checkpoint", str(local_checkpoint), "--layout", "small", "--n-agvs", "3"]
+    validate = ["validate", *moved, "--episodes", "1", "--rungs", "async-grid", "--no-video"]
+    assert main([*validate, "--out-dir", str(tmp_path), "--workers", "1", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert (report["layout"], report["n_agvs"]) == ("small", 3)
+    assert report["rungs"]["async-grid"]["episodes"]
+    film = tmp_path / "small.mp4"
+    assert (
+        main(["render", *moved, "--world", "grid", "--steps", "3", "--out", str(film), "--quiet", "--json"])
+        == 0
     )
-    assert line.startswith("agvsim: error: --layout small") and "trained on layout 'paper'" in line
+    out = json.loads(capsys.readouterr().out)
+    assert film.stat().st_size > 0 and out["frames"] == 4
+    assert out["metrics"]["duty_steps"] > 2 * 3  # AGV-steps its own 2 AGVs could not make in 3 steps
