@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 
 from agvsim.results import ACTORS, HELDOUT, SEED, actor_runs, summary_row
@@ -32,6 +33,7 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=None)
     parser.add_argument("--actors", nargs="+", choices=ACTORS, default=list(ACTORS))
     parser.add_argument("--out", default=None, help="JSON file to write")
+    parser.add_argument("--md", default=None, help="Markdown table (with the shares of PIBT) to write")
     args = parser.parse_args()
     if args.part == "lifelong":
         cases = [
@@ -62,6 +64,45 @@ def main() -> None:
     if args.out:
         with open(args.out, "w", encoding="utf-8") as fh:
             json.dump(table, fh, indent=1)
+    if args.md:
+        with open(args.md, "w", encoding="utf-8") as fh:
+            fh.write(share_markdown(table, args.part, " ".join(sys.argv[1:]), episodes))
+
+
+def share_markdown(table: list[dict], part: str, argv: str, episodes: int) -> str:
+    """The rows of ``table`` with each actor's share of PIBT's figure in its case."""
+    pibt = {(r["layout"], r["n_agvs"]): r for r in table if r["actor"] == "pibt"}
+
+    def share(row, key):
+        base = pibt.get((row["layout"], row["n_agvs"]), {}).get(key)
+        return f"{100 * row[key] / base:.0f} %" if base else "—"
+
+    what = "lifelong episodes of 500 steps" if part == "lifelong" else "task sets (50 steps, one task per AGV)"
+    lines = [
+        f"*Figures of `.venv/bin/python training/fleet_heldout.py {argv}`: {episodes} {what} of seed "
+        f"{SEED}, fixed before any figure was looked at; greedy; `learned+shield` behind the PIBT "
+        "shield at the checkpoint's own patience; every actor scored with the paper's reward.*",
+        "",
+    ]
+    if part == "lifelong":
+        lines += ["| layout | AGVs | actor | tasks per 1000 steps | of PIBT | refused per AGV-step |"]
+        lines += ["|---|---|---|---|---|---|"]
+        lines += [
+            f"| `{r['layout']}` | {r['n_agvs']} | {r['actor']} | {r['tasks_per_1000']:.0f} | "
+            f"{share(r, 'tasks_per_1000')} | {r['refused_per_agv_step']:.4f} |"
+            for r in table
+        ]
+    else:
+        lines += [
+            "| AGVs | actor | tasks done | of PIBT | sum of rewards | of PIBT | success | refused per AGV-step |"
+        ]
+        lines += ["|---|---|---|---|---|---|---|---|"]
+        lines += [
+            f"| {r['n_agvs']} | {r['actor']} | {r['tasks']:.2f} | {share(r, 'tasks')} | {r['reward']:.0f} | "
+            f"{share(r, 'reward')} | {r['success']:.2f} | {r['refused_per_agv_step']:.4f} |"
+            for r in table
+        ]
+    return "\n".join(lines) + "\n"
 
 
 if __name__ == "__main__":

@@ -2,7 +2,7 @@
 # Retrain the shipped checkpoints from their configs and write them to assets/checkpoints/,
 # so a user can evaluate and render a trained fleet without training first:
 #   training/ship_checkpoints.sh      (from anywhere; about 7 minutes per config on 2 cores,
-#   the fleet-scale ones about 25 and 60)
+#   the fleet-scale ones about 25, 31 and 19)
 # AGVSIM and PYTHON override the command and interpreter (default .venv/bin/agvsim, .venv/bin/python). Each run trains runs/<name>/ afresh
 # (same config and seed: the same weights), then its checkpoint.pt is copied to
 # assets/checkpoints/<name>.pt without the per-episode history ('rows', over 1 MB for 6000
@@ -44,3 +44,6 @@ ship fleet-local-curriculum checkpoint.pt fleet-local-lstm
 # The fleet-scale policy trained behind the PIBT collision shield (docs/fleet.md, "Training behind
 # the shield"): its best.pt, the best greedy shielded evaluation of 128 AGVs on warehouse-10x10.
 ship fleet-local-shielded-noim best.pt fleet-shielded-lstm
+# That policy fine-tuned for the paper's episodes behind the same shield (docs/fleet.md, "Episode
+# mode on the paper warehouse"): its best.pt; it starts from fleet-shielded-lstm.pt just shipped.
+ship fleet-paper-episode best.pt fleet-paper-episode-lstm

@@ -22,9 +22,11 @@ LIFELONG_5 = CHECKPOINTS / "lifelong-5agv-lstm.pt"
 LIFELONG_10 = CHECKPOINTS / "lifelong-10agv-lstm.pt"
 FLEET = CHECKPOINTS / "fleet-local-lstm.pt"
 SHIELDED = CHECKPOINTS / "fleet-shielded-lstm.pt"
+PAPER_EPISODE = CHECKPOINTS / "fleet-paper-episode-lstm.pt"
 SHIPPED_FROM = {
     "fleet-local-lstm": "fleet-local-curriculum",
     "fleet-shielded-lstm": "fleet-local-shielded-noim",
+    "fleet-paper-episode-lstm": "fleet-paper-episode",
 }
 """Shipped checkpoints whose config has another name (the ship script's ``ship CONFIG FILE TARGET``)."""
 
@@ -41,6 +43,9 @@ MIN_LIFELONG_10 = 75
 # checkpoint delivers 9 with 10 AGVs on warehouse-10x10 and 36 with 40 on family:heldout:7 (PIBT: 9 and 38).
 MIN_SHIELDED_10 = 7
 MIN_SHIELDED_40 = 30
+# The paper-episode fine-tune behind its shield, 10 AGVs, episodes 0-3 of seed 12345 (40 tasks):
+# it delivers 39 (PIBT 40, shortest-path 26).
+MIN_PAPER_EPISODE = 36
 
 
 def test_generalist_5agv_is_small_and_loads_as_an_actor():
@@ -114,6 +119,17 @@ def test_shielded_fleet_checkpoint_delivers_behind_its_shield(capsys, layout, n_
     greedy = json.loads(capsys.readouterr().out)["runs"]["greedy"][0]
     assert greedy["tasks_done"] >= least
     assert greedy["conflicts"] == 0 and greedy["obstacle_hits"] == 0
+
+
+def test_paper_episode_checkpoint_finishes_the_papers_episodes_behind_its_shield(capsys):
+    assert PAPER_EPISODE.stat().st_size < 5_000_000
+    argv = ["evaluate", "--checkpoint", str(PAPER_EPISODE), "--n-agvs", "10", "--shield", "pibt"]
+    assert main([*argv, "--episodes", "4", "--seed", "12345", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    greedy = out["runs"]["greedy"]
+    assert out["n_agvs"] == 10
+    assert sum(run["tasks_done"] for run in greedy) >= MIN_PAPER_EPISODE
+    assert all(run["conflicts"] == 0 for run in greedy)
 
 
 def test_generalist_5agv_renders(capsys, tmp_path):
