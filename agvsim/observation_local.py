@@ -97,7 +97,6 @@ class LocalObserver:
         self.layout_shape, self.padded_shape = (h, w), (h + 2 * r, w + 2 * r)
         self.top, self.left = np.divmod(np.arange(layout.n_cells), w)
         """Each cell's window corner in the padded grid (a cell's own row and column: the padding)."""
-        self.centre = window * window // 2
         inner = (slice(r, r + h), slice(r, r + w))
         cell_of = np.full(self.padded_shape, -1, dtype=np.int64)
         cell_of[inner] = np.arange(layout.n_cells).reshape(h, w)
