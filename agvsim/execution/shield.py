@@ -141,9 +141,9 @@ class PIBTResolver:
         nxt = np.take_along_axis(table, ranked, axis=1)  # [N, 5] the cell of each move, in order
         allowed = np.take_along_axis(mask, ranked, axis=1) != 0
         orders = [[c for c in row if c >= 0] for row in np.where(allowed, nxt, -1).tolist()]
-        for i, order in enumerate(orders):
-            if len(set(order)) < len(order):  # moves that lead nowhere (no masks): the cell once
-                orders[i] = list(dict.fromkeys(order))
+        stays = (allowed & (nxt == pos[:, None])).sum(axis=1) > 1  # moves that lead nowhere (no masks)
+        for i in np.flatnonzero(stays).tolist():
+            orders[i] = list(dict.fromkeys(orders[i]))  # the AGV's own cell once
         if not self.follow:
             return orders, {}
         push = ~allowed & (nxt != pos[:, None])
