@@ -32,7 +32,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from .seeding import RowGenerators, actor_rngs, episode_seed
-from .worlds import EVENTS, FleetView, World, make_world, simulated_seconds
+from .worlds import EVENTS, FleetView, World, make_world, simulated_seconds, step_world
 
 __all__ = [
     "EVENTS",
@@ -308,7 +308,7 @@ def run_episodes(
         running = _end(world, running, stop.reached(world), ks, metrics, hooks)
         while running.any():
             actions = actor.act(obs, mask, view)
-            result = world.step(actions)
+            result = step_world(world, actions, actor)
             obs, mask = result.obs, result.mask
             for hook in hooks:
                 hook.on_step(world, actions, result, running)

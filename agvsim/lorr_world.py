@@ -97,10 +97,10 @@ class LorrWorld(AsyncGridCore):
         self._assign()
         return self._observe()
 
-    def step(self, actions):
+    def step(self, actions, spent=None):
         """Draw this tick's delays, step the asynchronous grid, record every robot's action."""
         self._draw_delays()
-        result = super().step(actions)
+        result = super().step(actions, spent)
         for i, script in enumerate(self._script):
             self.actions[i].append(script.pop(0) if script else WAIT)
         return result
@@ -145,9 +145,9 @@ class LorrWorld(AsyncGridCore):
         return int(min(max(np.floor(value + 0.5), low), high))  # rounded half up, clipped
 
     # ------------------------------------------------------------------ moves
-    def _begin(self, start: np.ndarray, a: np.ndarray) -> None:
+    def _begin(self, start: np.ndarray, a: np.ndarray, spend: np.ndarray) -> None:
         turns_from = self.last_dir.copy()
-        super()._begin(start, a)
+        super()._begin(start, a, spend)
         k = self.problem.agent_counter
         for i in np.flatnonzero(start[0]).tolist():
             move = int(self._chosen[0, i])

@@ -39,6 +39,7 @@ __all__ = [
     "read_only",
     "register_world",
     "simulated_seconds",
+    "step_world",
     "world_entry",
     "world_help",
     "world_names",
@@ -216,6 +217,15 @@ class FleetView:
         others' entries are ignored, so an actor that keeps per-AGV history updates only these)."""
         return read_only(self._world.ready)
 
+    @property
+    def decisions_left(self) -> np.ndarray | None:
+        """``[n_envs, n_agvs]`` decisions each AGV has left in a world that counts them (the
+        asynchronous ones: ``max_steps`` each), else None (lock-step worlds count steps)."""
+        decisions = getattr(self._world, "decisions", None)
+        if decisions is None:
+            return None
+        return np.maximum(self._world.config.max_steps - decisions, 0)
+
     def env_state(self, env: int) -> dict[str, np.ndarray]:
         """Copies of env ``env``'s task life cycle (``GridCore.env_state``), e.g. for an actor that
         rolls itself forward in a model of the world; copies, so the world cannot be changed."""
@@ -317,6 +327,17 @@ class World(Protocol):
     def set_io(self, env: int, io: int, open: bool) -> None: ...
 
     def task_accounting(self, env: int) -> dict[str, int]: ...
+
+
+def step_world(world: World, actions, actor=None) -> StepResult:
+    """``world.step(actions)``; a world that counts each AGV's decisions (the asynchronous ones,
+    with ``decisions``) is told how many ``actor``'s actions spend where the actor says
+    (``actor.spent``, ``[n_envs, n_agvs]``: an execution layer whose holds are not the actor's
+    decisions, :meth:`agvsim.execution.adg.ADGExecution.spent`); one each otherwise."""
+    spent = getattr(actor, "spent", None)
+    if spent is None or not hasattr(world, "decisions"):
+        return world.step(actions)
+    return world.step(actions, spent=spent)
 
 
 def simulated_seconds(world: World) -> np.ndarray | None:

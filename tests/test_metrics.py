@@ -85,4 +85,6 @@ def test_physics_metrics_count_every_contact_kind_the_physics_index_has():
     from agvsim.physics.index import CONTACT_KINDS
 
     assert PHYSICAL_METRICS is PHYSICS_METRICS  # one list, not two kept in step by hand
-    assert [m for m in PHYSICS_METRICS if m.startswith("contacts_")] == [f"contacts_{k}" for k in CONTACT_KINDS]
+    assert [m for m in PHYSICS_METRICS if m.startswith("contacts_")] == [
+        f"contacts_{k}" for k in CONTACT_KINDS
+    ]

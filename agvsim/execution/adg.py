@@ -37,7 +37,9 @@ would never replan. An AGV still moving is planned from the cell it is heading t
 starts with that move, so the graph still orders every later visit of the cell it leaves after
 its arrival. :class:`Makespan` (from :meth:`ADGActor.makespan`, or per episode from
 :class:`MakespanHook`) says what the delays cost: the planned makespan of the progress made
-beside the executed one, in steps and, where the world has a clock, simulated seconds.
+beside the executed one, in steps and, where the world has a clock, simulated seconds. In a world
+that counts each AGV's decisions (the asynchronous ones), a hold spends none and an action the
+plan steps it spans (:meth:`ADGExecution.spent`), so delays cost time, not plan steps.
 """
 
 from __future__ import annotations
@@ -67,6 +69,7 @@ __all__ = [
     "build_adg",
     "is_acyclic",
     "makespan",
+    "plan_spent",
 ]
 
 
@@ -234,6 +237,41 @@ class ADGExecution:
             k = self.completed[i] + (1 if r and self.allowed(i) else 0)
             out.append(self.adg.cells[i][k])
         return out
+
+    def spent(self, ready: Sequence[bool], live: Sequence[bool] | None = None) -> list[int]:
+        """The decisions each agent's action from :meth:`next_cells` spends: the plan steps it uses.
+
+        Starting action ``k`` spends the steps it spans in the plan (``times[k] - times[k - 1]``:
+        its move and the planned waits before it); an agent with nothing left in the plan waits a
+        step and spends one, as in the grid; a *hold* (its next action waits for another agent's)
+        spends nothing: the executor waits there, not the actor, and an asynchronous world that
+        charged it would end the episode after fewer plan steps than the grid runs (a turn takes
+        longer than a straight move, so out of step the fleet holds far more often than it
+        waits in the plan). Only a hold for agents that can still act is free: one that waits for
+        an agent not ``live`` (finished, failed or out of decisions: it will not move again in the
+        episode) spends one, so the episode still ends. Agents not ``ready`` spend nothing (their
+        move goes on).
+        """
+        out = []
+        for i, r in enumerate(ready):
+            k, times = self.completed[i] + 1, self.adg.times[i]
+            if not r:
+                out.append(0)
+            elif k >= len(times):
+                out.append(1)
+            elif self.allowed(i):
+                out.append(times[k] - times[k - 1])
+            else:
+                waits_on = [j for j, m in self.adg.needs[i][k] if self.completed[j] < m]
+                out.append(0 if live is None or all(live[j] for j in waits_on) else 1)
+        return out
+
+    def through(self, ready: Sequence[bool]) -> bool:
+        """A ``ready`` agent that had actions in the plan has completed them all: it would wait for
+        the rest of the fleet to end theirs, so the plan is worth making again."""
+        return any(
+            r and k == len(c) - 1 > 0 for r, k, c in zip(ready, self.completed, self.adg.cells, strict=True)
+        )
 
     @property
     def exhausted(self) -> bool:
@@ -411,10 +449,13 @@ class ADGActor(PlannerActor):
     def reset(self, view, rngs):
         super().reset(view, rngs)
         self._moves = InFlight(view.pos)
+        self.spent: np.ndarray | None = None
+        """Decisions the last moves spend (:meth:`ADGExecution.spent`: holds spend none)."""
 
     def act(self, obs, mask, view):
         moves = super().act(obs, mask, view)
         self._moves.started(self.layout, view, moves)
+        self.spent = plan_spent([state.run for state in self._envs], view)
         return moves
 
     def _env_reset(self, view, rng):
@@ -482,6 +523,22 @@ class ADGActor(PlannerActor):
         """What delays cost env ``env`` since reset (:func:`makespan` over its plans)."""
         state: _ADGState = self._envs[env]
         return makespan(state.runs + ([state.run] if state.run is not None else []), times)
+
+
+def plan_spent(runs: Sequence[ADGExecution | None], view: FleetView) -> np.ndarray | None:
+    """``[n_envs, n_agvs]`` decisions the actions just chosen from ``runs`` (one per env; None: no
+    plan, every AGV waits a step) spend (:meth:`ADGExecution.spent`): what an execution layer hands
+    a world that counts decisions (:func:`agvsim.worlds.step_world`) as its ``spent``; None in a
+    world that does not count them."""
+    left = view.decisions_left
+    if left is None:
+        return None
+    ready, live = _ready_mask(view), (left > 0) & ~np.asarray(view.frozen, dtype=bool)
+    out = np.ones(ready.shape, dtype=np.int64)
+    for e, run in enumerate(runs):
+        if run is not None:
+            out[e] = run.spent(ready[e].tolist(), live[e].tolist())
+    return out
 
 
 def _ready(view, e: int) -> list[bool]:

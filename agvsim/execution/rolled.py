@@ -20,12 +20,23 @@ choices and only fixes their *order*:
    :class:`~agvsim.execution.adg.ADGExecution`: an AGV enters a cell only after the AGVs
    planned through it earlier have left it. The graph of a plan without rotations is acyclic,
    so asynchronous execution cannot deadlock on it, whatever the actor.
-3. **Replan** when the window is used up, when the fleet is off its plan, when a delay makes it
+3. **Replan** when the window is used up, when an AGV has carried out its part of the plan (it
+   would wait for the rest of the fleet), when the fleet is off its plan, when a delay makes it
    stale (``stale`` times its planned makespan has passed), or when an event changes what it
    answers (a leg ends, a task is inserted, a point opens or closes, an AGV fails:
    :func:`~agvsim.execution.replan.plan_key`). Replanning never waits for every AGV to be
    ready: AGVs still moving keep their move (they wait one step in the model, where they stand
    in their destination) and the others are planned round them.
+
+**The episode's budget is plan steps.** An asynchronous world gives each AGV ``max_steps``
+decisions. A *hold* (an AGV waiting for a move it depends on to end) is the executor's wait, not
+a decision of the actor, so it spends none; starting a plan action spends the plan steps it spans,
+and waiting with nothing left in the plan spends one, as in the grid
+(:meth:`~agvsim.execution.adg.ADGExecution.spent`, handed to the world as :attr:`RolledADG.spent`).
+Out of step the fleet then carries out as many plan steps as the lock-step grid does in an
+episode, and what the holds cost shows in time (makespan, throughput per hour), not in tasks
+cut short. A hold for an AGV that will not move again (finished, failed, out of decisions)
+spends one, so the episode still ends.
 
 The actor's own state (a recurrent policy's memory, PIBT's priorities) runs on in the model from
 plan to plan. :meth:`RolledADG.makespan` (and :class:`~agvsim.execution.adg.MakespanHook`) give
@@ -41,7 +52,7 @@ import numpy as np
 from ..episode import FleetView
 from ..grid import GridConfig, GridCore
 from ..moves import Move
-from .adg import ADGExecution, InFlight, Makespan, build_adg, is_acyclic, makespan
+from .adg import ADGExecution, InFlight, Makespan, build_adg, is_acyclic, makespan, plan_spent
 from .base import PlanStats, moves_to
 from .replan import plan_key
 
@@ -90,6 +101,9 @@ class RolledADG:
         self.name = f"{actor.name}, ADG execution of {window}-step plans"
         self.stats = PlanStats()
         """``replans``, ``fallbacks`` (no usable plan: every ready AGV waits) and ``off_plan``."""
+        self.spent: np.ndarray | None = None
+        """``[n_envs, n_agvs]`` decisions the last :meth:`act`'s moves spend in a world that counts
+        them (module docstring, :func:`~agvsim.worlds.step_world`); None elsewhere."""
         self._envs: list[_EnvState] = []
 
     # ------------------------------------------------------------------ the Actor protocol
@@ -117,7 +131,7 @@ class RolledADG:
                 on_plan = run.observe(cells, rdy, now)
                 self.stats.off_plan += not on_plan
                 due = now - run.start >= self.stale * max(run.adg.makespan, 1)
-                if not on_plan or run.exhausted or key != state.key or due:
+                if not on_plan or run.exhausted or run.through(rdy) or key != state.key or due:
                     state.runs.append(run)
                     state.run = run = None
             if run is None:
@@ -131,6 +145,7 @@ class RolledADG:
             nxt = np.asarray(run.next_cells(rdy), dtype=np.int64)
             moves[e] = moves_to(self.layout, pos[e], nxt)
         self._moves.started(self.layout, view, moves)
+        self.spent = plan_spent([state.run for state in self._envs], view)
         self.stats.steps += 1
         return moves
 

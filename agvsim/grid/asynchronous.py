@@ -14,7 +14,8 @@ grid, at grid speed, so a policy can be trained (or fine-tuned) on them:
   of the actions start moves, the others are ignored. A step's grid bookkeeping (reward terms,
   counters, arrivals, tasks: the one implementation in :class:`~agvsim.grid.GridCore`, through its
   ``_acting`` mask) counts only the AGVs whose move ended in it, each with the move it executed,
-  as asynchronous physics does. Each AGV gets ``max_steps`` decisions; the episode is truncated
+  as asynchronous physics does. Each AGV gets ``max_steps`` decisions (``step(actions, spent)``
+  charges other amounts where an execution layer says so: :func:`charged`); the episode is truncated
   once every AGV on duty has used them and its last move has ended.
 - **Claims.** A move is resolved when it starts, against every claimed cell: an AGV holds the cell
   it left until its move ends and the cell it drives into from the start (the observation's
@@ -87,6 +88,20 @@ class AsyncGridConfig:
         check(self)
 
 
+def charged(start: np.ndarray, spent) -> np.ndarray:
+    """Decisions the AGVs of mask ``start`` spend as their actions start: one each, or ``spent``
+    (``[E, N]`` integers >= 0, from an execution layer whose holds are its own, not the actor's:
+    :meth:`agvsim.execution.adg.ADGExecution.spent`); a one-line ValueError for a bad ``spent``."""
+    if spent is None:
+        return start.astype(np.int64)
+    spent = np.asarray(spent)
+    if spent.shape != start.shape or spent.dtype.kind not in "iu" or (spent < 0).any():
+        raise ValueError(
+            f"spent must be {list(start.shape)} integers >= 0, got {spent.dtype} {list(spent.shape)}"
+        )
+    return np.where(start, spent, 0).astype(np.int64)
+
+
 def out_of_decisions(decisions: np.ndarray, active: np.ndarray, max_steps: int) -> np.ndarray:
     """AGVs that have used their ``max_steps`` decisions and have no move running: they stand
     until the episode ends, neither ready nor deadlocked, and once every AGV on duty has, the
@@ -150,13 +165,15 @@ class AsyncGridCore(GridCore):
         self.deadlocks[envs] = 0
         return out
 
-    def step(self, actions) -> StepResult:
+    def step(self, actions, spent=None) -> StepResult:
         """Start the ready AGVs' ``actions`` ``[E, N]``, advance one tick, then count the AGVs
-        whose move ended in it. Returns the worlds' :class:`~agvsim.worlds.StepResult`."""
+        whose move ended in it. ``spent``: the decisions each action spends (:func:`charged`; one
+        each by default). Returns the worlds' :class:`~agvsim.worlds.StepResult`."""
         a = self._check_actions(actions)
         running = ~self.ended[:, None]
         start = self.ready & running
-        self._begin(start, np.where(self.frozen, _WAIT, a))
+        spend = charged(start & ~self.frozen, spent)  # checked before anything changes
+        self._begin(start, np.where(self.frozen, _WAIT, a), spend)
         now = self.ticks[:, None] + 1
         self._ending = self._active & running & (self.ends_at <= now)
         self._active &= ~self._ending
@@ -182,9 +199,11 @@ class AsyncGridCore(GridCore):
         self.deadlocks += stuck
         self._deadlocked |= stuck
 
-    def _begin(self, start: np.ndarray, a: np.ndarray) -> None:
+    def _begin(self, start: np.ndarray, a: np.ndarray, spend: np.ndarray) -> None:
         """Resolve the moves ``a`` of the AGVs of mask ``start`` against every claimed cell, claim
-        the cells of those that drive and draw how long each takes."""
+        the cells of those that drive, draw how long each takes and charge each the decisions
+        ``spend``."""
+        self.decisions += spend
         if not start.any():
             return
         a = np.where(start, a, _WAIT)
@@ -207,7 +226,6 @@ class AsyncGridCore(GridCore):
         self._static_hit[start], self._refused[start] = static_hit[start], refused[start]
         self.ends_at[start] = (self.ticks[:, None] + ticks)[start]
         self._active |= start
-        self.decisions += start & ~self.frozen
 
     def _table_ticks(self, start: np.ndarray, drives: np.ndarray, turns: np.ndarray) -> np.ndarray:
         """``[E, N]`` ticks of the moves starting (mask ``start``) from the calibrated table: a
@@ -270,4 +288,4 @@ class AsyncGridCore(GridCore):
         return out
 
 
-__all__ = ["AsyncGridConfig", "AsyncGridCore", "out_of_decisions"]
+__all__ = ["AsyncGridConfig", "AsyncGridCore", "charged", "out_of_decisions"]

@@ -37,7 +37,9 @@ A move that ends off its target (a timeout, a bumper stop) or that touched anoth
 a conflict, one that touched a static obstacle as an obstacle hit (both earn ``r_o``), as in
 lock-step physics. The grid's counters keep their meaning per decision.
 
-Episode length: each AGV gets ``max_steps`` decisions (moves, waits included); the episode is
+Episode length: each AGV gets ``max_steps`` decisions (moves, waits included; an execution
+layer may say an action spends more or none: ``step(actions, spent)``, e.g. the plan steps of
+ADG execution, whose holds are not the actor's decisions); the episode is
 truncated once every AGV that is not finished or failed has used them and its last move has
 ended, and terminated when every AGV is. ``t`` counts grid steps of simulated time
 (``sim_time / step_time``, the grid's seconds per step), so task releases and ``Stop(steps=...)``
@@ -61,7 +63,7 @@ from typing import Literal, NamedTuple
 import numpy as np
 
 from ..grid import GridConfig, GridCore
-from ..grid.asynchronous import out_of_decisions
+from ..grid.asynchronous import charged, out_of_decisions
 from ..grid.lifecycle import IDLE
 from ..layout import Layout
 from ..moves import Move
@@ -256,14 +258,17 @@ class AsyncPhysicsCore(PhysicsCore):
             self.reservations.reset(self.pos[0])  # its own cell: the observation has it occupied
         return obs
 
-    def step(self, actions):
+    def step(self, actions, spent=None):
         """Start the ready AGVs' ``actions`` ``[1, N]``, run physics until a move ends, then count
-        the AGVs whose move ended (module docstring). Returns the grid's :class:`StepResult`."""
+        the AGVs whose move ended (module docstring). ``spent``: the decisions each action spends
+        (:func:`~agvsim.grid.asynchronous.charged`; one each by default). Returns the grid's
+        :class:`StepResult`."""
         a = self._check_actions(actions)[0]
+        spend = charged(self.ready & ~self.frozen, spent)[0]
         if not (self.ready.any() or self._active.any()):
             raise ValueError("step: no AGV has a move left in this episode (it has ended); reset first")
         start = self.ready[0].copy()
-        self._begin(start, np.where(self.frozen[0], _WAIT, a))
+        self._begin(start, np.where(self.frozen[0], _WAIT, a), spend)
         self._result = self._run()
         self._acting = self._result[4][None]
         try:
@@ -274,8 +279,9 @@ class AsyncPhysicsCore(PhysicsCore):
         self.ready[0] = ended & (~self._out_of_decisions() | self.frozen[0])
         return result
 
-    def _begin(self, start: np.ndarray, a: np.ndarray) -> None:
-        """Give the AGVs of mask ``start`` their moves ``a`` (the others go on)."""
+    def _begin(self, start: np.ndarray, a: np.ndarray, spend: np.ndarray) -> None:
+        """Give the AGVs of mask ``start`` their moves ``a`` (the others go on), charging each the
+        decisions ``spend``."""
         ctl = self.driver.controller
         waited = a == _WAIT
         dest, moving, static_hit = self._plan(a[None], waited[None])
@@ -288,7 +294,7 @@ class AsyncPhysicsCore(PhysicsCore):
         self._stalled_since[start] = np.nan
         self._contacts[start] = 0
         self._active |= start
-        self.decisions += start & ~self.frozen[0]
+        self.decisions += spend
         if self.reservations is not None:
             self._wants[start] = moving[start] & (dest[0][start] != self.pos[0][start])
         self.ready[:] = False

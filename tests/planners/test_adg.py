@@ -134,6 +134,22 @@ def test_an_agv_whose_move_has_not_ended_has_not_completed_it():
     assert run.completed == [2, 0] and run.next_cells([True, True]) == [2, 1]
 
 
+def test_a_decision_spends_the_plan_steps_it_uses_and_a_hold_spends_none():
+    # Agent 0 passes through 1 and 2 to 3; agent 1 waits two steps, then follows it into 1 and 2.
+    run = ADGExecution(build_adg([[0, 1, 2, 3], [5, 5, 5, 1, 2]]))
+    # Agent 0 starts its one-step move; agent 1 is held (its entry into 1 waits for 0 to leave it).
+    assert run.spent([True, True]) == [1, 0]
+    # Held for an agent that will not move again in the episode, it waits as the actor would.
+    assert run.spent([True, True], live=[False, True]) == [1, 1]
+    assert run.spent([False, False]) == [0, 0]  # moves under way: nothing to start
+    run.observe([1, 5], [True, True], 1)
+    run.observe([2, 5], [True, True], 2)  # agent 0 has left 1: agent 1's first action spans 3 steps
+    assert run.spent([True, True]) == [1, 3] and not run.through([True, True])
+    run.observe([3, 5], [True, True], 3)  # agent 0 is through its plan: it waits, spending one
+    assert run.spent([True, True]) == [1, 3] and run.through([True, True])
+    assert not run.through([False, True])  # its last move has not ended
+
+
 # ---------------------------------------------------------------------- the actor in the worlds
 def test_adg_actors_are_registered():
     assert {"adg-prioritised", "adg-cbs"} <= set(actor_names())

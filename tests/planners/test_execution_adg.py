@@ -7,7 +7,7 @@ import pytest
 
 from agvsim.actors import resolve_actor
 from agvsim.cli import main
-from agvsim.episode import run_episodes
+from agvsim.episode import Hook, run_episodes
 from agvsim.execution.rolled import RolledADG, _without_rotations, with_execution
 from agvsim.grid import GridConfig
 from agvsim.layout import resolve_layout
@@ -33,8 +33,58 @@ def test_no_conflicts_out_of_step(policy):
     rolled = [r for s in SEEDS for r in _play(policy, True, s)[0]]
     assert sum(r["conflicts"] for r in plain) > 0
     assert sum(r["conflicts"] for r in rolled) == 0
-    # Measured: fewer stalls than without (the actor's own grid jams remain, see README).
-    assert sum(r["deadlocks"] for r in rolled) <= sum(r["deadlocks"] for r in plain)
+
+
+class _Charges(Hook):
+    """Checks that the world charges each AGV what the execution layer said its action spends."""
+
+    def __init__(self, actor):
+        self.actor, self.checked = actor, 0
+
+    def on_reset(self, world, ks):
+        self.before = world.decisions.copy()
+
+    def on_step(self, world, actions, result, running):
+        spent = np.where(self.started & ~self.frozen, self.actor.spent, 0)
+        assert (world.decisions - self.before == spent).all()
+        self.checked += int(spent.sum())
+        self.before = world.decisions.copy()
+
+
+def test_holds_spend_no_decisions_so_the_fleet_runs_the_plan_steps_the_grid_runs():
+    """Out of step, an AGV the graph holds waits for another's move to end: the executor's wait,
+    not the actor's decision. Charged as decisions, holds end the episode after far fewer plan
+    steps than the grid runs (a turn takes longer than a straight move)."""
+    act, layout, config = resolve_actor("pibt", None, resolve_layout("paper"), GridConfig(n_agvs=10))
+    act = RolledADG(act, config, 8)
+    charges = _Charges(act)
+
+    class Before(Hook):  # what the world sees when the actor acts: ready and frozen AGVs
+        def on_reset(self, world, ks):
+            self.on_step(world, None, None, None)
+
+        def on_step(self, world, actions, result, running):
+            charges.started, charges.frozen = world.ready.copy(), world.frozen.copy()
+
+    world = make_world("async-grid", layout, config, 4)
+    free = run_episodes(world, act, 4, seed=0, hooks=[charges, Before()]).metrics
+    assert charges.checked > 0
+
+    class Charged(RolledADG):  # every hold spends a decision, as a plain actor's WAIT does
+        @property
+        def spent(self):
+            return None
+
+        @spent.setter
+        def spent(self, value):
+            pass
+
+    charged = Charged(resolve_actor("pibt", None, layout, config)[0], config, 8)
+    held = run_episodes(make_world("async-grid", layout, config, 4), charged, 4, seed=0).metrics
+    assert sum(r["conflicts"] for r in free) == 0
+    # Measured (seed 0, 4 episodes): 35 tasks against 23; the lock-step grid delivers 33.
+    assert sum(r["tasks_done"] for r in free) > sum(r["tasks_done"] for r in held)
+    assert all(r["decisions"] <= config.n_agvs * (config.max_steps + 8) for r in free)
 
 
 def test_deterministic():

@@ -119,6 +119,17 @@ def test_neither_a_long_drive_nor_a_spent_decision_budget_is_a_deadlock():
     assert world.deadlocks[0].tolist() == [0, 0]
 
 
+def test_a_step_charges_the_decisions_it_is_told_and_refuses_a_bad_charge():
+    world = _two_agvs(AsyncGridConfig(jitter=0.0))
+    world.step(np.full((1, 2), Move.WAIT), spent=np.array([[0, 3]]))  # a hold, then a 3-step action
+    assert world.decisions[0].tolist() == [0, 3]
+    assert world.view.decisions_left[0].tolist() == [world.config.max_steps, world.config.max_steps - 3]
+    for bad in (np.array([[1]]), np.array([[-1, 1]]), np.array([[0.5, 1.0]])):
+        with pytest.raises(ValueError, match="spent must be"):
+            world.step(np.full((1, 2), Move.WAIT), spent=bad)
+    assert GridCore(resolve_layout("small"), GridConfig(n_agvs=2)).view.decisions_left is None
+
+
 def _net(n_agvs: int = 3):
     from agvsim.rl.train import build_policy
 

@@ -34,7 +34,9 @@ def test_the_shielded_collector_plays_no_conflict_and_learns_from_the_drawn_move
     trainer = Trainer(_cfg(tmp_path))
     try:
         core, net = trainer.core, trainer.net
-        shielded = collect(core, net, trainer.window, np.random.default_rng(3), shield=PIBTResolver(patience=0))
+        shielded = collect(
+            core, net, trainer.window, np.random.default_rng(3), shield=PIBTResolver(patience=0)
+        )
         plain = collect(core, net, trainer.window, np.random.default_rng(3))
     finally:
         trainer.close()
