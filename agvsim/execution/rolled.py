@@ -121,11 +121,14 @@ class RolledADG:
     def act(self, obs: np.ndarray, mask: np.ndarray, view: FleetView) -> np.ndarray:
         pos, ready = view.pos, np.asarray(view.ready, dtype=bool)
         moves = np.full(pos.shape, _WAIT, dtype=np.int64)
+        left = view.decisions_left
         for e, state in enumerate(self._envs):
             if view.frozen[e].all():
                 continue
             cells, rdy, now = pos[e].tolist(), ready[e].tolist(), int(view.t[e])
-            key = plan_key(view, e, view.target[e].tolist())
+            # an AGV out of decisions stands still to the end: the plan goes round it from then on
+            spent = () if left is None else tuple((left[e] == 0).tolist())
+            key = (plan_key(view, e, view.target[e].tolist()), spent)
             run = state.run
             if run is not None:
                 on_plan = run.observe(cells, rdy, now)
@@ -161,6 +164,9 @@ class RolledADG:
         model = state.model
         model.t[0] = view.t[e]
         model.load_env_state(view.env_state(e), start)
+        left = view.decisions_left
+        if left is not None:  # out of decisions, an AGV stands still to the end (see act)
+            model.frozen[0] |= left[e] == 0
         # a moving AGV holds the cell it leaves until its move ends (its first model step is a wait)
         paths = [[int(c)] for c in np.where(moving, self._moves.src[e], start)]
         snapshot = model.env_state(0)  # legs do not advance in the model
@@ -177,7 +183,7 @@ class RolledADG:
             for i, c in enumerate(after.tolist()):
                 paths[i].append(c)
         try:
-            adg = build_adg(paths)
+            adg = build_adg(_without_detours(paths, moving.tolist()))
         except ValueError:
             return None
         return ADGExecution(adg, int(view.t[e])) if is_acyclic(adg) else None
@@ -230,6 +236,31 @@ def _without_rotations(before: np.ndarray, after: np.ndarray) -> np.ndarray:
             if taken.get(int(after[i]), i) != i:
                 stay[i] = changed = True
     return np.where(stay, before, after)
+
+
+def _without_detours(paths: list[list[int]], moving: list[bool]) -> list[list[int]]:
+    """``paths`` with every detour cut: an AGV that leaves a cell and comes back to it waits there
+    instead, wherever no other AGV is planned in that cell meanwhile (so the plan stays
+    conflict-free: the AGV stands still in a cell nobody else enters). The grid makes such loops
+    cheaply (PIBT pushes an AGV aside and back, plan after plan), but out of step each is two
+    moves, a reversal among them, that every AGV queued behind it waits for. An AGV ``moving``
+    (its first step is the move under way) keeps that move."""
+    paths = [list(p) for p in paths]
+    for i, path in enumerate(paths):
+        t = 1 if moving[i] else 0
+        while t < len(path) - 2:
+            cell = path[t]
+            back = max((u for u in range(t + 2, len(path)) if path[u] == cell), default=None)
+            while back is not None and any(
+                p[u] == cell for j, p in enumerate(paths) if j != i for u in range(t + 1, back)
+            ):
+                back = max((u for u in range(t + 2, back) if path[u] == cell), default=None)
+            if back is None:
+                t += 1
+                continue
+            path[t:back] = [cell] * (back - t)
+            t = back
+    return paths
 
 
 def with_execution(actor, execution: str | None, config: GridConfig, window: int | None = None):
