@@ -224,7 +224,8 @@ class FleetView:
         decisions = getattr(self._world, "decisions", None)
         if decisions is None:
             return None
-        return np.maximum(self._world.config.max_steps - decisions, 0)
+        left = self._world.config.max_steps - np.asarray(decisions).reshape(self._world.pos.shape)
+        return np.maximum(left, 0)  # one-env physics keeps ``[n_agvs]``
 
     def env_state(self, env: int) -> dict[str, np.ndarray]:
         """Copies of env ``env``'s task life cycle (``GridCore.env_state``), e.g. for an actor that

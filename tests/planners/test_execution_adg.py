@@ -160,3 +160,22 @@ def test_pibt_shared_cell_waits_as_one():
 @pytest.mark.slow
 def test_pibt_in_physics_no_assertion():
     assert main(["rollout", "--policy", "pibt", "--world", "physics", "--episodes", "3", "--seed", "5"]) == 0
+
+
+def test_asynchronous_physics_charges_plan_steps_too():
+    from agvsim.episode import Stop
+
+    act, layout, config = resolve_actor("pibt", None, resolve_layout("small"), GridConfig(n_agvs=3))
+    act = RolledADG(act, config, 4)
+    world = make_world("physics", layout, config, 1, execution="async")
+    charges = _Charges(act)
+
+    class Before(Hook):
+        def on_reset(self, world, ks):
+            self.on_step(world, None, None, None)
+
+        def on_step(self, world, actions, result, running):
+            charges.started, charges.frozen = world.ready.copy(), world.frozen.copy()
+
+    run_episodes(world, act, 1, seed=0, hooks=[charges, Before()], stop=Stop(steps=12))
+    assert charges.checked > 0 and world.view.decisions_left.shape == (1, 3)
