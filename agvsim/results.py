@@ -386,6 +386,18 @@ class Ladder:
     n_agvs: int = 5
     episodes: int = 10
     backoff: int | None = None
+    shield: str | None = None
+    execution: str | None = None
+    planar: bool = False
+    """Play the ``planar`` rung too (``agvsim.validate.ALL_RUNGS``; else ``RUNGS``)."""
+    video: bool = True
+    """Film an asynchronous episode (the ADG ladders do not: their episodes run two to three
+    minutes of simulated time, and the machine's time goes to the rungs)."""
+
+    @property
+    def variant(self) -> bool:
+        """A row under the one before (the same actor with an execution layer): no delivery ratio."""
+        return self.backoff is not None
 
 
 LADDERS = (
@@ -413,6 +425,25 @@ LADDERS = (
     ),  # fmt: skip
     Ladder("shortest-path", "shortest-path, 5 AGVs", policy="shortest-path"),
     Ladder("shortest-path-backoff", "+ back-off 4", policy="shortest-path", backoff=4),
+    Ladder(
+        "pibt-adg-10agv",
+        "PIBT, ADG, 10 AGVs",
+        policy="pibt",
+        n_agvs=10,
+        execution="adg",
+        planar=True,
+        video=False,
+    ),
+    Ladder(
+        "fleet-paper-episode-adg-10agv",
+        "fleet policy, shield, ADG, 10 AGVs",
+        "assets/checkpoints/fleet-paper-episode-lstm.pt",
+        n_agvs=10,
+        shield="pibt",
+        execution="adg",
+        planar=True,
+        video=False,
+    ),
 )
 """The ladders the validation headline shows, seed 0 (README "Our own policies on the ladder")."""
 QUICK_RUNGS = ("async-grid",)
@@ -420,7 +451,7 @@ QUICK_RUNGS = ("async-grid",)
 
 def run_ladders(out: Path, quick: bool, log: Log) -> None:
     """Play every ladder of :data:`LADDERS` into ``out/NAME/`` (quick: one episode, grid and async grid)."""
-    from .validate import RUNGS, ValidateConfig, run_validation
+    from .validate import ALL_RUNGS, RUNGS, ValidateConfig, run_validation
 
     for ladder in LADDERS:
         begin = time.perf_counter()
@@ -431,12 +462,14 @@ def run_ladders(out: Path, quick: bool, log: Log) -> None:
                 n_agvs=ladder.n_agvs,
                 episodes=1 if quick else ladder.episodes,
                 seed=0,
-                rungs=QUICK_RUNGS if quick else RUNGS,
+                rungs=QUICK_RUNGS if quick else ALL_RUNGS if ladder.planar else RUNGS,
                 name=ladder.name,
                 out_dir=str(out),
                 workers=1 if quick else 2,
-                video=not quick,
+                video=ladder.video and not quick,
                 backoff=ladder.backoff,
+                shield=ladder.shield,
+                execution=ladder.execution,
             )
         )
         log(f"validation {ladder.name}: {time.perf_counter() - begin:.1f} s")
@@ -445,23 +478,26 @@ def run_ladders(out: Path, quick: bool, log: Log) -> None:
 def validation_markdown(reports: Path, quick: bool) -> str:
     """``validation.md`` from the ``report.json`` of each ladder under ``reports``: completion,
     deadlocks and (without back-off) delivery ratio per rung."""
-    head, rows = None, []
+    played = {ladder.name: json.loads((Path(reports) / ladder.name / "report.json").read_text())["rungs"]
+              for ladder in LADDERS}  # fmt: skip
+    order = ["grid", *[r for r in _rung_order() if r != "grid" and any(r in rs for rs in played.values())]]
+    head, rows = ("actor", "figure", *order), []
     for ladder in LADDERS:
-        report = json.loads((Path(reports) / ladder.name / "report.json").read_text())
-        rungs = report["rungs"]
-        order = ["grid", *[r for r in _rung_order() if r in rungs and r != "grid"]]
-        head = head or ("actor", "figure", *order)
-        summary = {r: rungs[r]["summary"] for r in order}
-        label = f"**{ladder.label}**" if ladder.backoff is None else ladder.label
-        rows.append([label, "completion (%)", *(_num(summary[r]["completion"], "g") for r in order)])
-        rows.append(["", "deadlocks", *(_num(summary[r]["deadlocks"], ".2f") for r in order)])
-        if ladder.backoff is None:
-            rows.append(["", "delivery ratio", *(_delivery_ratio(summary[r]) for r in order)])
-    played = "1 episode of seed 0, the grid and the asynchronous grid" if quick else (
-        "10 episodes of seed 0 (20 with 10 AGVs), every rung"
+        rungs = played[ladder.name]
+
+        def row(figure, cell, rungs=rungs):
+            return ["", figure, *(cell(rungs[r]["summary"]) if r in rungs else "—" for r in order)]
+
+        rows.append(row("completion (%)", lambda s: _num(s["completion"], "g")))
+        rows[-1][0] = ladder.label if ladder.variant else f"**{ladder.label}**"
+        rows.append(row("deadlocks", lambda s: _num(s["deadlocks"], ".2f")))
+        if not ladder.variant:
+            rows.append(row("delivery ratio", _delivery_ratio))
+    episodes = "1 episode of seed 0, the grid and the asynchronous grid" if quick else (
+        "10 episodes of seed 0 (20 for the 10-AGV generalist), every rung"
     )  # fmt: skip
     about = (
-        f"`agvsim validate` of each actor, {played}; reports in `renders/validate/NAME/`. "
+        f"`agvsim validate` of each actor, {episodes}; reports in `renders/validate/NAME/`. "
         "Completion in % of the tasks, deadlocks per episode, delivery ratio: delivery time measured in "
         "physics over the grid world's estimate."
     )

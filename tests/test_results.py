@@ -111,6 +111,8 @@ def test_validation_table_from_committed_reports():
     report = json.loads((ROOT / "renders/validate/generalist-5agv-lstm/report.json").read_text())
     async_column = table[0].index("async")
     assert table[1][async_column] == f"{report['rungs']['async']['summary']['completion']:g}"
+    assert len({len(row) for row in table}) == 1  # ladders without the planar rung show "—" there
+    assert table[1][table[0].index("planar")] == "—"
 
 
 def test_bad_parts_and_inputs_are_one_line(capsys, tmp_path):
