@@ -97,7 +97,12 @@ class Thresholds:
     deadlocks: float = setting(0.0, ge=0)
     """Most deadlocks per episode."""
     completion_points: float = setting(2.0, ge=0)
-    """Most percentage points of task completion the rung may lose against the grid world."""
+    """Most percentage points of task completion the rung may lose against the grid world
+    (episode mode)."""
+    throughput_ratio: float = setting(0.10, ge=0)
+    """Lifelong mode: most relative difference of a physics rung's throughput per simulated hour
+    from the asynchronous grid's (the grid model that times moves as physics does; calibrated with
+    ``--timing``)."""
 
     def __post_init__(self):
         check(self)
@@ -356,8 +361,16 @@ def rung_summary(result: dict) -> dict[str, float]:
     return out
 
 
-def verdict(summary: dict[str, float], grid: dict[str, float], thresholds: Thresholds) -> tuple[bool, str]:
-    """``(transfers, why)`` of one rung against the grid world's summary."""
+def verdict(
+    summary: dict[str, float],
+    grid: dict[str, float],
+    thresholds: Thresholds,
+    timed: dict[str, float] | None = None,
+) -> tuple[bool, str]:
+    """``(transfers, why)`` of one rung against the grid world's summary. In lifelong mode
+    (``timed``: the asynchronous grid's summary, for a physics rung; ``{}`` where there is none to
+    compare with) tasks never run out, so completion is not judged; throughput per simulated hour
+    is, against ``timed``."""
     fails = []
     if summary["contacts_agv"] > thresholds.agv_contacts:
         fails.append(f"{summary['contacts_agv']:.1f} AGV-AGV contact ticks")
@@ -371,9 +384,14 @@ def verdict(summary: dict[str, float], grid: dict[str, float], thresholds: Thres
         fails.append("no task completed")
     if summary.get("not_recovered", 0) > grid.get("not_recovered", 0):
         fails.append(f"{summary['not_recovered']:.0f} disruptions never recovered from")
-    lost = grid["completion"] - summary["completion"]
-    if lost > thresholds.completion_points + 1e-9:  # 92 - 90 is 2.0000000000000057 in floats
-        fails.append(f"completion {lost:.1f} points below the grid")
+    if timed is None:
+        lost = grid["completion"] - summary["completion"]
+        if lost > thresholds.completion_points + 1e-9:  # 92 - 90 is 2.0000000000000057 in floats
+            fails.append(f"completion {lost:.1f} points below the grid")
+    elif timed:
+        off = summary["throughput"] / timed["throughput"] - 1 if timed["throughput"] > 0 else math.inf
+        if abs(off) > thresholds.throughput_ratio + 1e-9:
+            fails.append(f"throughput {100 * off:+.0f} % against the asynchronous grid")
     return (not fails, "transfers" if not fails else "fails: " + ", ".join(fails))
 
 
@@ -416,10 +434,23 @@ class ValidateConfig:
     address: str | None = None
     """The Ray cluster (``host:port``, ``ray://host:port`` or ``auto``) with ``executor="ray"``;
     None starts a Ray of ``workers`` CPUs here."""
+    lifelong: bool = False
+    """AGVs keep taking new tasks (a ``policy``, or a ``local``-observation checkpoint, which moves
+    to it; a paper-observation checkpoint plays its own mode): rungs are judged on throughput per
+    simulated hour against the asynchronous grid (:attr:`Thresholds.throughput_ratio`), not on
+    completion."""
     thresholds: Thresholds = field(default_factory=Thresholds)
 
     def __post_init__(self):
         check(self)
+
+
+def _timed(rung: str, summaries: dict[str, dict[str, float]]) -> dict[str, float]:
+    """What a lifelong rung's throughput is judged against: the asynchronous grid's summary for a
+    physics rung (empty where the asynchronous grid was not played, and for the grid rungs)."""
+    if rung in BATCHED_RUNGS or "async-grid" not in summaries:
+        return {}
+    return summaries["async-grid"]
 
 
 def timing_summary(summaries: dict[str, dict[str, float]], table: str) -> dict:
@@ -502,12 +533,17 @@ def run_validation(cfg: ValidateConfig) -> dict:
         cfg.policy,
         cfg.checkpoint,
         None if cfg.checkpoint else cfg.layout or "paper",
-        None if cfg.checkpoint else GridConfig(n_agvs=cfg.n_agvs or 5),
+        None if cfg.checkpoint else GridConfig(n_agvs=cfg.n_agvs or 5, lifelong=cfg.lifelong),
     )
     if cfg.checkpoint and config.obs == "local":  # a fleet-scale policy moves where it is asked
         from .runspec import move_checkpoint
 
-        layout, config = move_checkpoint(layout, config, cfg.layout, n_agvs=cfg.n_agvs)
+        layout, config = move_checkpoint(layout, config, cfg.layout, n_agvs=cfg.n_agvs, lifelong=cfg.lifelong)
+    elif cfg.lifelong and not config.lifelong:
+        raise ValueError(
+            f"--lifelong: {cfg.checkpoint} has the paper observation and plays its own episode mode "
+            "(a local-observation checkpoint or a --policy plays lifelong)"
+        )
     if cfg.shield is not None:  # an unknown shield, a --policy or back-off beside it: refused here
         if cfg.backoff is not None:
             raise ValueError("--shield with --backoff: choose one (back-off's random moves undo the shield)")
@@ -539,7 +575,11 @@ def run_validation(cfg: ValidateConfig) -> dict:
         getattr(executor, "shutdown", lambda: None)()
     summaries = {r["rung"]: rung_summary(r) for r in results}
     grid = summaries["grid"]
-    verdicts = {rung: verdict(s, grid, cfg.thresholds) for rung, s in summaries.items() if rung != "grid"}
+    verdicts = {
+        rung: verdict(s, grid, cfg.thresholds, _timed(rung, summaries) if config.lifelong else None)
+        for rung, s in summaries.items()
+        if rung != "grid"
+    }
     report = {
         "actor": (cfg.checkpoint or cfg.policy)
         + ("" if cfg.backoff is None else f" with random back-off after {cfg.backoff} waits")
@@ -550,6 +590,7 @@ def run_validation(cfg: ValidateConfig) -> dict:
         "episodes": cfg.episodes,
         "seed": cfg.seed,
         "scenario": cfg.scenario,
+        **({"lifelong": True} if config.lifelong else {}),  # episode-mode reports stay as they were
         "thresholds": asdict(cfg.thresholds),
         "rungs": {
             r["rung"]: {
@@ -636,6 +677,11 @@ def markdown(report: dict) -> str:
         f"{report['episodes']} seeded episodes (seed {report['seed']}), {report['n_agvs']} AGVs, layout "
         f"'{report['layout']}'"
         + (f", scenario `{report['scenario']}`" if report["scenario"] else "")
+        + (
+            ", lifelong mode (throughput judged against the asynchronous grid)"
+            if report.get("lifelong")
+            else ""
+        )
         + ". Each physics rung adds to the one before; brackets: difference from the grid world.",
         "",
         "| figure | " + " | ".join(rungs) + " |",

@@ -280,6 +280,35 @@ def test_the_asynchronous_grid_rung_counts_deadlocks_and_films_nothing(tmp_path)
     assert "video" not in report and not (Path(report["out"]) / "episode.mp4").exists()
 
 
+def test_lifelong_verdicts_judge_throughput_against_the_asynchronous_grid_not_completion():
+    ok = {"contacts_agv": 0.0, "contacts_static": 0.0, "deadlocks": 0.0, "tasks_lost": 0.0}
+    grid, timed = {"completion": 100.0}, {"throughput": 200.0}
+    close = {**ok, "completion": 50.0, "throughput": 185.0}  # 7.5 % below: completion not judged
+    assert verdict(close, grid, Thresholds(), timed) == (True, "transfers")
+    far = {**close, "throughput": 250.0}
+    transfers, why = verdict(far, grid, Thresholds(), timed)
+    assert not transfers and "throughput +25 % against the asynchronous grid" in why
+    assert verdict(far, grid, Thresholds(throughput_ratio=0.3), timed)[0]
+    assert verdict(far, grid, Thresholds(), {})[0]  # nothing to compare with: the grid rungs
+
+
+def test_lifelong_validation_says_so_and_a_paper_checkpoint_keeps_its_own_mode(tmp_path, capsys):
+    from agvsim.cli import main
+
+    report = run_validation(
+        ValidateConfig(**{**SMALL, "lifelong": True}, rungs=("async-grid",), out_dir=str(tmp_path))
+    )
+    assert report["lifelong"] and "lifelong mode" in (Path(report["out"]) / "report.md").read_text()
+    rung = report["rungs"]["async-grid"]
+    assert rung["transfers"] == (rung["summary"]["deadlocks"] == 0)  # no completion verdict
+    ck = "assets/checkpoints/generalist-5agv-lstm.pt"
+    assert main(["validate", "--checkpoint", ck, "--lifelong", "--out-dir", str(tmp_path / "x")]) == 2
+    assert "--lifelong" in capsys.readouterr().err and not (tmp_path / "x").exists()
+    with pytest.raises(ValueError, match="--lifelong"):
+        run_validation(ValidateConfig(checkpoint=ck, lifelong=True, out_dir=str(tmp_path / "y")))
+    assert not (tmp_path / "y").exists()
+
+
 def test_backoff_wraps_the_actor_in_every_rung_and_is_named(tmp_path):
     plain = run_validation(ValidateConfig(**SMALL, rungs=("async-grid",), out_dir=str(tmp_path / "a")))
     backed = run_validation(

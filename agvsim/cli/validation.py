@@ -18,6 +18,7 @@ def validate(
     rungs: tuple[str, ...] = (),
     layout: str = LAYOUT,
     n_agvs: int = N_AGVS,
+    lifelong: bool = False,
     name: str | None = None,
     out_dir: Path = Path("renders/validate"),
     workers: int = 2,
@@ -34,6 +35,7 @@ def validate(
     max_shelf_contacts: float = 0.0,
     max_deadlocks: float = 0.0,
     completion_points: float = 2.0,
+    throughput_ratio: float = 0.1,
     json: bool = False,
 ) -> None:
     """Validate an actor in the grid world and up the physics fidelity ladder; writes a report.
@@ -56,6 +58,9 @@ def validate(
         layout: Preset name or layout file (a checkpoint brings its own; a local-observation
             one moves to this one).
         n_agvs: AGVs (a checkpoint brings its own; a local-observation one takes this many).
+        lifelong: AGVs keep taking new tasks (with --policy; a local-observation checkpoint moves
+            to it, a paper-observation one plays its own mode): rungs are judged on throughput
+            per simulated hour against the async grid, not on completion.
         name: Report folder name (default: the checkpoint's file name or the policy).
         out_dir: Where report folders go.
         workers: Processes playing chunks of episodes at once (the same report for any number).
@@ -80,11 +85,15 @@ def validate(
         max_shelf_contacts: Most AGV-shelf contact ticks per episode for a rung to transfer.
         max_deadlocks: Most deadlocks per episode for a rung to transfer.
         completion_points: Most percentage points of completion a rung may lose against the grid.
+        throughput_ratio: Lifelong: most relative difference of a physics rung's throughput per
+            simulated hour from the async grid's.
         json: Print the whole report as JSON instead of the markdown.
     """
     from ..validate import RUNGS, Thresholds, ValidateConfig, run_validation
 
     positive(episodes=episodes, n_agvs=n_agvs, workers=workers, chunk=chunk, backoff=backoff)
+    if not throughput_ratio >= 0:
+        raise UsageError(f"--throughput-ratio must be >= 0, got {throughput_ratio}")
     if checkpoint is None and policy is None:
         raise UsageError("validate needs --checkpoint F (a trained policy) or --policy NAME")
     one_actor(policy, checkpoint, default=None)
@@ -92,7 +101,7 @@ def validate(
     if checkpoint is not None:  # --layout and --n-agvs must fit it or move it (read once per process)
         from ..runspec import is_default, resolve_run
 
-        resolve_run(checkpoint=checkpoint, layout=layout, n_agvs=n_agvs)
+        resolve_run(checkpoint=checkpoint, layout=layout, n_agvs=n_agvs, lifelong=lifelong)
         where = {k: None if is_default(v) else where[k] for k, v in (("layout", layout), ("n_agvs", n_agvs))}
     cfg = ValidateConfig(
         policy=policy,
@@ -114,7 +123,10 @@ def validate(
         timing=None if timing is None else str(timing),
         executor=executor,
         address=address,
-        thresholds=Thresholds(max_agv_contacts, max_shelf_contacts, max_deadlocks, completion_points),
+        lifelong=lifelong,
+        thresholds=Thresholds(
+            max_agv_contacts, max_shelf_contacts, max_deadlocks, completion_points, throughput_ratio
+        ),
     )
     report = run_validation(cfg)
     if json:

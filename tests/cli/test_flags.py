@@ -72,6 +72,7 @@ HONOURED = {
         "max_shelf_contacts": "a verdict threshold",
         "max_deadlocks": "a verdict threshold",
         "completion_points": "a verdict threshold",
+        "throughput_ratio": "a verdict threshold (lifelong)",
         "json": "the output format",
     },
     "render": {
