@@ -445,6 +445,15 @@ class ValidateConfig:
         check(self)
 
 
+def _thresholds(thresholds: Thresholds, lifelong: bool) -> dict[str, float]:
+    """The thresholds a report records: an episode-mode report leaves out the throughput ratio,
+    which only lifelong verdicts use (so its report is what it was before there was one)."""
+    out = asdict(thresholds)
+    if not lifelong:
+        del out["throughput_ratio"]
+    return out
+
+
 def _timed(rung: str, summaries: dict[str, dict[str, float]]) -> dict[str, float]:
     """What a lifelong rung's throughput is judged against: the asynchronous grid's summary for a
     physics rung (empty where the asynchronous grid was not played, and for the grid rungs)."""
@@ -591,7 +600,7 @@ def run_validation(cfg: ValidateConfig) -> dict:
         "seed": cfg.seed,
         "scenario": cfg.scenario,
         **({"lifelong": True} if config.lifelong else {}),  # episode-mode reports stay as they were
-        "thresholds": asdict(cfg.thresholds),
+        "thresholds": _thresholds(cfg.thresholds, config.lifelong),
         "rungs": {
             r["rung"]: {
                 "summary": summaries[r["rung"]],

@@ -127,8 +127,8 @@ class RolledADG:
                 continue
             cells, rdy, now = pos[e].tolist(), ready[e].tolist(), int(view.t[e])
             # an AGV out of decisions stands still to the end: the plan goes round it from then on
-            spent = () if left is None else tuple((left[e] == 0).tolist())
-            key = (plan_key(view, e, view.target[e].tolist()), spent)
+            out = () if left is None else tuple((left[e] == 0).tolist())
+            key = (plan_key(view, e, view.target[e].tolist()), out)
             run = state.run
             if run is not None:
                 on_plan = run.observe(cells, rdy, now)
