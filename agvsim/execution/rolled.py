@@ -183,7 +183,7 @@ class RolledADG:
             for i, c in enumerate(after.tolist()):
                 paths[i].append(c)
         try:
-            adg = build_adg(_without_detours(paths, moving.tolist()))
+            adg = build_adg(paths)
         except ValueError:
             return None
         return ADGExecution(adg, int(view.t[e])) if is_acyclic(adg) else None
@@ -236,31 +236,6 @@ def _without_rotations(before: np.ndarray, after: np.ndarray) -> np.ndarray:
             if taken.get(int(after[i]), i) != i:
                 stay[i] = changed = True
     return np.where(stay, before, after)
-
-
-def _without_detours(paths: list[list[int]], moving: list[bool]) -> list[list[int]]:
-    """``paths`` with every detour cut: an AGV that leaves a cell and comes back to it waits there
-    instead, wherever no other AGV is planned in that cell meanwhile (so the plan stays
-    conflict-free: the AGV stands still in a cell nobody else enters). The grid makes such loops
-    cheaply (PIBT pushes an AGV aside and back, plan after plan), but out of step each is two
-    moves, a reversal among them, that every AGV queued behind it waits for. An AGV ``moving``
-    (its first step is the move under way) keeps that move."""
-    paths = [list(p) for p in paths]
-    for i, path in enumerate(paths):
-        t = 1 if moving[i] else 0
-        while t < len(path) - 2:
-            cell = path[t]
-            back = max((u for u in range(t + 2, len(path)) if path[u] == cell), default=None)
-            while back is not None and any(
-                p[u] == cell for j, p in enumerate(paths) if j != i for u in range(t + 1, back)
-            ):
-                back = max((u for u in range(t + 2, back) if path[u] == cell), default=None)
-            if back is None:
-                t += 1
-                continue
-            path[t:back] = [cell] * (back - t)
-            t = back
-    return paths
 
 
 def with_execution(actor, execution: str | None, config: GridConfig, window: int | None = None):

@@ -8,7 +8,7 @@ import pytest
 from agvsim.actors import resolve_actor
 from agvsim.cli import main
 from agvsim.episode import Hook, run_episodes
-from agvsim.execution.rolled import RolledADG, _without_detours, _without_rotations, with_execution
+from agvsim.execution.rolled import RolledADG, _without_rotations, with_execution
 from agvsim.grid import GridConfig
 from agvsim.layout import resolve_layout
 from agvsim.planners.graph import plan_graph
@@ -51,18 +51,6 @@ class _Charges(Hook):
         self.before = world.decisions.copy()
 
 
-def test_detours_are_cut_where_no_other_agv_uses_the_cell():
-    # Agent 0 steps from 5 to 6 and back, then on to 7: it waits in 5 instead.
-    assert _without_detours([[5, 6, 5, 7], [1, 2, 3, 4]], [False, False])[0] == [5, 5, 5, 7]
-    # Agent 1 passes through 5 while agent 0 is away: the detour made way for it and stays.
-    kept = [[5, 6, 6, 5, 7], [4, 4, 5, 9, 9]]
-    assert _without_detours(kept, [False, False]) == kept
-    # An AGV whose move is under way (its first step, from 5 to 6) keeps that move; later
-    # detours go.
-    assert _without_detours([[5, 6, 5, 6, 7, 6, 8]], [True]) == [[5, 6, 6, 6, 6, 6, 8]]
-    assert _without_detours([[5, 6, 5, 6]], [False]) == [[5, 5, 5, 6]]
-
-
 def test_holds_spend_no_decisions_so_the_fleet_runs_the_plan_steps_the_grid_runs():
     """Out of step, an AGV the graph holds waits for another's move to end: the executor's wait,
     not the actor's decision. Charged as decisions, holds end the episode after far fewer plan
@@ -94,7 +82,7 @@ def test_holds_spend_no_decisions_so_the_fleet_runs_the_plan_steps_the_grid_runs
     charged = Charged(resolve_actor("pibt", None, layout, config)[0], config, 8)
     held = run_episodes(make_world("async-grid", layout, config, 4), charged, 4, seed=0).metrics
     assert sum(r["conflicts"] for r in free) == 0
-    # Measured (seed 0, 4 episodes): 37 tasks against 31; the lock-step grid delivers 34.
+    # Measured (seed 0, 4 episodes): 36 tasks against 23; the lock-step grid delivers 33.
     assert sum(r["tasks_done"] for r in free) > sum(r["tasks_done"] for r in held)
     assert all(r["decisions"] <= config.n_agvs * (config.max_steps + 8) for r in free)
 
