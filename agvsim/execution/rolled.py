@@ -122,6 +122,8 @@ class RolledADG:
         pos, ready = view.pos, np.asarray(view.ready, dtype=bool)
         moves = np.full(pos.shape, _WAIT, dtype=np.int64)
         left = view.decisions_left
+        if left is not None:  # out of decisions and its last move over: it stands, for good
+            ready = ready | ((left == 0) & (pos == self._moves.dst))
         for e, state in enumerate(self._envs):
             if view.frozen[e].all():
                 continue
@@ -139,7 +141,7 @@ class RolledADG:
                     state.run = run = None
             if run is None:
                 self.stats.replans += 1
-                state.run = run = self._plan(e, view, state)
+                state.run = run = self._plan(e, view, state, ready[e])
                 state.key = key
                 if run is None:  # no usable plan (an impossible state): the ready AGVs wait
                     self.stats.fallbacks += 1
@@ -153,11 +155,12 @@ class RolledADG:
         return moves
 
     # ------------------------------------------------------------------ planning
-    def _plan(self, e: int, view: FleetView, state: _EnvState) -> ADGExecution | None:
+    def _plan(self, e: int, view: FleetView, state: _EnvState, ready: np.ndarray) -> ADGExecution | None:
         """Roll env ``e``'s actor ``window`` steps in its model from where the fleet stands and
         return the plan's execution, or None when no usable plan comes out (two AGVs in one cell,
-        a cycle left in the graph)."""
-        moving = ~np.asarray(view.ready[e], dtype=bool)
+        a cycle left in the graph). ``ready``: the AGVs that stand in their cell (their move is
+        over), the others are planned from where their move ends."""
+        moving = ~ready
         start = np.asarray(self._moves.plan_from(e, view.pos[e].tolist(), (~moving).tolist()))
         if len(set(start.tolist())) < len(start):
             return None

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -36,19 +38,24 @@ def test_no_conflicts_out_of_step(policy):
 
 
 class _Charges(Hook):
-    """Checks that the world charges each AGV what the execution layer said its action spends."""
+    """Checks that the world charges each AGV what the execution layer said its action spends
+    (only the AGVs that were ready and not frozen when the actor acted start an action)."""
 
     def __init__(self, actor):
         self.actor, self.checked = actor, 0
 
     def on_reset(self, world, ks):
-        self.before = world.decisions.copy()
+        self._seen(world)
 
     def on_step(self, world, actions, result, running):
-        spent = np.where(self.started & ~self.frozen, self.actor.spent, 0)
+        spent = np.where(self.started, self.actor.spent, 0)
         assert (world.decisions - self.before == spent).all()
         self.checked += int(spent.sum())
+        self._seen(world)
+
+    def _seen(self, world):  # what the world shows the actor before its next act
         self.before = world.decisions.copy()
+        self.started = world.ready & ~world.frozen
 
 
 def test_holds_spend_no_decisions_so_the_fleet_runs_the_plan_steps_the_grid_runs():
@@ -59,15 +66,8 @@ def test_holds_spend_no_decisions_so_the_fleet_runs_the_plan_steps_the_grid_runs
     act = RolledADG(act, config, 8)
     charges = _Charges(act)
 
-    class Before(Hook):  # what the world sees when the actor acts: ready and frozen AGVs
-        def on_reset(self, world, ks):
-            self.on_step(world, None, None, None)
-
-        def on_step(self, world, actions, result, running):
-            charges.started, charges.frozen = world.ready.copy(), world.frozen.copy()
-
     world = make_world("async-grid", layout, config, 4)
-    free = run_episodes(world, act, 4, seed=0, hooks=[charges, Before()]).metrics
+    free = run_episodes(world, act, 4, seed=0, hooks=[charges]).metrics
     assert charges.checked > 0
 
     class Charged(RolledADG):  # every hold spends a decision, as a plain actor's WAIT does
@@ -150,6 +150,29 @@ def test_pibt_in_physics_no_assertion():
     assert main(["rollout", "--policy", "pibt", "--world", "physics", "--episodes", "3", "--seed", "5"]) == 0
 
 
+def test_an_agv_out_of_decisions_brings_a_replan_that_plans_round_it():
+    act, layout, config = resolve_actor("pibt", None, resolve_layout("small"), GridConfig(n_agvs=3))
+    config = replace(config, max_steps=4)
+    act = RolledADG(act, config, 4)
+    world = make_world("async-grid", layout, config, 1)
+    obs, mask = world.reset(seed=0)
+    act.reset(world.view, [np.random.default_rng(0)])
+    moves = act.act(obs, mask, world.view)
+    spent = np.where(np.arange(3) == 0, config.max_steps, act.spent)  # AGV 0 spends all it has
+    result = world.step(moves, spent=spent)
+    for _ in range(20):  # until its last move is over
+        replans = act.stats.replans
+        act.act(result.obs, result.mask, world.view)
+        if world.pos[0, 0] == act._moves.dst[0, 0]:
+            break
+        result = world.step(np.zeros((1, 3), dtype=np.int64), spent=np.zeros((1, 3), dtype=np.int64))
+    assert world.view.decisions_left[0, 0] == 0 and not world.ready[0, 0]
+    assert act.stats.replans > replans  # the plan key holds who is out of decisions
+    run = act._envs[0].run
+    # It stands in its cell in the plan (parked in the model), its last move counted as done.
+    assert run.adg.cells[0] == (int(world.pos[0, 0]),) and run.completed[0] == 0
+
+
 def test_asynchronous_physics_charges_plan_steps_too():
     from agvsim.episode import Stop
 
@@ -158,12 +181,5 @@ def test_asynchronous_physics_charges_plan_steps_too():
     world = make_world("physics", layout, config, 1, execution="async")
     charges = _Charges(act)
 
-    class Before(Hook):
-        def on_reset(self, world, ks):
-            self.on_step(world, None, None, None)
-
-        def on_step(self, world, actions, result, running):
-            charges.started, charges.frozen = world.ready.copy(), world.frozen.copy()
-
-    run_episodes(world, act, 1, seed=0, hooks=[charges, Before()], stop=Stop(steps=12))
+    run_episodes(world, act, 1, seed=0, hooks=[charges], stop=Stop(steps=12))
     assert charges.checked > 0 and world.view.decisions_left.shape == (1, 3)
