@@ -3,7 +3,13 @@
 LaCAM finds a plan for dense instances quickly but with long detours. LNS then improves it while
 time is left: pick a few agents (the *neighbourhood*), drop their paths, replan them one by one
 with space-time A* around everybody else's paths, and keep the result if the sum of costs fell.
-Every accepted plan is conflict-free, so the search can stop at any time. Four ways of picking
+Every accepted plan is conflict-free, so the search can stop at any time. The paths live in a
+:class:`~agvsim.planners.timetable.TimeTable` and each replan is its compiled safe-interval
+search, bounded by what the neighbourhood may still spend (as LaCAM3's refiner does): about
+1 ms a path with 400 agents on the 63 x 161 warehouse, where the Python search of
+:mod:`agvsim.planners.spacetime` took 10-40 ms, so LNS gets through hundreds of neighbourhoods
+instead of dozens in a 5 s budget. The table also answers who passes a cell when, which the
+neighbourhoods below ask. Four ways of picking
 the neighbourhood and three sizes of it (half, once and twice ``size`` agents) are mixed
 adaptively: the heuristic and the size that have been lowering the cost more per agent
 replanned get picked more (big neighbourhoods pay on sparse random instances, small ones where
@@ -37,10 +43,10 @@ from .instance import check_instance
 from .lacam import lacam
 from .paths import PlanResult, trim
 from .prioritised import prioritised_plan
-from .spacetime import Reservations, SearchTimeout, plan_path
+from .timetable import TimeTable
 
 _HEURISTICS = ("random", "delayed", "place", "goal")
-_EXPANSIONS = 4_000  # per replanned agent: a failing search gives up instead of sweeping all space-time
+_EXPANSIONS = 20_000
 
 
 def improve(
@@ -67,7 +73,7 @@ def improve(
     rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
     n = len(starts)
     plan = [list(trim(p)) for p in paths]
-    assert_valid(layout, starts, plan, goals=goals)  # the reservation bookkeeping assumes it
+    assert_valid(layout, starts, plan, goals=goals)  # the table's bookkeeping assumes it
     costs = [len(p) - 1 for p in plan]
     initial = sum(costs)
     shortest = [graph.chain_cost(s, g) for s, g in zip(starts, goals, strict=True)]
@@ -75,9 +81,11 @@ def improve(
     sizes = sorted({max(1, min(k, n)) for k in (size // 2, size, 2 * size)})
     weights, size_weights = np.ones(len(_HEURISTICS)), np.ones(len(sizes))
     iterations = accepted = 0
-    reservations = Reservations(graph.n_cells)  # everybody's paths; a group's are lifted while it replans
-    for path in plan:
-        reservations.reserve_path(path)
+    table = TimeTable(
+        graph, max(costs, default=0) + 2
+    )  # everybody's paths; a group's are lifted while it replans
+    for i, path in enumerate(plan):
+        table.reserve(i, path)
     while (
         n > 1 and time.perf_counter() < deadline and (max_iterations is None or iterations < max_iterations)
     ):
@@ -88,26 +96,21 @@ def improve(
         if heuristic == "random":
             group = rng.choice(n, k, replace=False).tolist()
         elif heuristic == "delayed":
-            group = _delayed_group(graph, starts, goals, plan, costs, shortest, k, rng)
+            group = _delayed_group(graph, table, starts, goals, costs, shortest, k, rng)
         elif heuristic == "place":
-            group = _place_group(plan, k, rng)
+            group = _place_group(table, plan, k, rng)
         else:
-            group = _goal_group(plan, costs, shortest, k, rng)
-        new = _replan(graph, starts, goals, plan, group, reservations, rng, deadline, heuristic == "goal")
+            group = _goal_group(table, plan, costs, shortest, k, rng)
+        new = _replan(starts, goals, plan, costs, shortest, group, table, rng, deadline, heuristic == "goal")
         gain = 0 if new is None else sum(costs[i] for i in group) - sum(len(new[i]) - 1 for i in group)
-        reward = 0.1 * max(gain, 0) / k + 1e-3  # gain per agent replanned
+        reward = 0.1 * gain / k + 1e-3  # gain per agent replanned
         weights[h] = 0.9 * weights[h] + reward
         size_weights[z] = 0.9 * size_weights[z] + reward
-        if new is not None and gain > 0:
+        if new is not None:  # always cheaper: the searches' bounds see to it
             accepted += 1
             for i in group:
                 plan[i] = new[i]
                 costs[i] = len(new[i]) - 1
-        elif new is not None:  # keep the old paths: lift all new ones first (old and new may overlap)
-            for i in group:
-                reservations.release_path(new[i])
-            for i in group:
-                reservations.reserve_path(plan[i])
     return PlanResult(
         True,
         tuple(tuple(p) for p in plan),
@@ -139,7 +142,8 @@ def lns_plan(
     first plan was there (``first_seconds``) and what each candidate cost (``candidates``;
     ``None``: none within its budget, or no budget left). ``size``: agents per neighbourhood, as in :func:`improve`
     (8: with 200 agents on the 63 x 161 warehouse, 40 neighbourhoods of 8 took LaCAM's plans
-    from 1.45-1.62x the lower bound to 1.11-1.13x, of 4 to 1.24-1.26x, in about 20 % more time);
+    from 1.45-1.62x the lower bound to 1.11-1.13x, of 4 to 1.24-1.26x, in about 20 % more time,
+    measured with the Python search before the table);
     ``max_iterations`` bounds the LNS neighbourhoods as there.
     """
     begin = time.perf_counter()
@@ -175,12 +179,13 @@ def lns_plan(
 
 
 def _replan(
-    graph: PlanGraph,
     starts: list[int],
     goals: list[list[int]],
     plan: list[list[int]],
+    costs: list[int],
+    shortest: list[int],
     group: list[int],
-    reservations: Reservations,
+    table: TimeTable,
     rng: np.random.Generator,
     deadline: float,
     lead: bool = False,
@@ -188,58 +193,78 @@ def _replan(
     """New paths for ``group`` around everybody else's, in random order (with ``lead``, its first
     agent first and the rest in random order), or ``None`` if one fails.
 
-    On success ``reservations`` hold the new paths; on failure (or timeout) the old ones again.
+    Only a cheaper group is ever kept, so each agent's search is bounded by what the group may
+    still spend: its old cost, less one, less the new paths so far and the shortest paths of
+    the agents after it (LaCAM3's refiner bounds its searches the same way). A search that
+    cannot meet its bound stops early instead of finding a path that would be thrown away.
+    On success ``table`` holds the new paths; on failure (or timeout) the old ones again.
     """
     for i in group:
-        reservations.release_path(plan[i])
+        table.release(i, plan[i])
+    order = [group[0], *rng.permutation(group[1:]).tolist()] if lead else rng.permutation(group).tolist()
+    budget = sum(costs[i] for i in group) - 1
+    after = sum(shortest[i] for i in group)
     new: dict[int, list[int]] = {}
-    try:
-        order = [group[0], *rng.permutation(group[1:]).tolist()] if lead else rng.permutation(group).tolist()
-        for i in order:
-            path = plan_path(
-                graph, starts[i], goals[i], reservations, deadline=deadline, max_expansions=_EXPANSIONS
-            )
-            if path is None:
-                break
-            reservations.reserve_path(path)
-            new[i] = path
-        else:
-            return new
-    except SearchTimeout:
-        pass
-    for path in new.values():
-        reservations.release_path(path)
+    for i in order:
+        after -= shortest[i]
+        if time.perf_counter() > deadline:
+            break
+        path = table.plan(starts[i], goals[i], max_cost=budget - after, max_expansions=_EXPANSIONS)
+        if path is None:
+            break
+        table.reserve(i, path)
+        new[i] = path
+        budget -= len(path) - 1
+    else:
+        return new
+    for i, path in new.items():
+        table.release(i, path)
     for i in group:
-        reservations.reserve_path(plan[i])
+        table.reserve(i, plan[i])
     return None
 
 
-def _delayed_group(graph, starts, goals, plan, costs, shortest, size, rng) -> list[int]:
+def _delayed_group(graph, table, starts, goals, costs, shortest, size, rng) -> list[int]:
     """The most delayed agent (ties and near-ties drawn at random) and agents crossing its shortest path."""
     delay = np.array(costs) - np.array(shortest)
     if delay.max() <= 0:
-        return rng.choice(len(plan), size, replace=False).tolist()
+        return rng.choice(len(costs), size, replace=False).tolist()
     top = np.flatnonzero(delay >= delay.max() * 0.5)
     a = int(rng.choice(top))
-    cells = set(_shortest_cells(graph, starts[a], goals[a] or [starts[a]]))
-    crossing = [j for j, p in enumerate(plan) if j != a and not cells.isdisjoint(p)]
+    cells = _shortest_cells(graph, starts[a], goals[a] or [starts[a]])
+    crossing = np.unique(table.occupied[cells])
+    crossing = crossing[(crossing >= 0) & (crossing != a)].tolist()
     rng.shuffle(crossing)
-    return _fill([a, *crossing[: size - 1]], len(plan), size, rng)
+    return _fill([a, *crossing[: size - 1]], len(costs), size, rng)
 
 
-def _goal_group(plan, costs, shortest, size, rng) -> list[int]:
+def _goal_group(table, plan, costs, shortest, size, rng) -> list[int]:
     """A delayed agent (the most delayed half drawn at random) and the agents that stand on its
     final goal after the time it could have reached it, earliest first."""
     delay = np.array(costs) - np.array(shortest)
     if delay.max() <= 0:
         return rng.choice(len(plan), size, replace=False).tolist()
     a = int(rng.choice(np.flatnonzero(delay >= delay.max() * 0.5)))
-    goal, since = plan[a][-1], shortest[a]
-    passers: dict[int, int] = {}
-    for j, p in enumerate(plan):
-        if j != a and len(p) > since and goal in p[since:]:
-            passers[j] = p.index(goal, since)
-    return _fill([a, *sorted(passers, key=passers.__getitem__)[: size - 1]], len(plan), size, rng)
+    passers = _first_visits(table.occupied[plan[a][-1], shortest[a] :], a)
+    return _fill([a, *passers[: size - 1]], len(plan), size, rng)
+
+
+def _place_group(table, plan, size: int, rng: np.random.Generator) -> list[int]:
+    """Agents that pass one cell closest in time: a random step of a random agent, and who else was there."""
+    a = int(rng.integers(len(plan)))
+    t = int(rng.integers(len(plan[a])))
+    row = table.occupied[plan[a][t]]
+    times = np.flatnonzero(row >= 0)
+    gaps = np.abs(times - t)
+    order = np.lexsort((rng.random(times.size), gaps))  # closest in time first, ties at random
+    return _fill([a, *_first_visits(row[times[order]], a)[: size - 1]], len(plan), size, rng)
+
+
+def _first_visits(agents: np.ndarray, leave_out: int) -> list[int]:
+    """The agents of ``agents`` (-1: nobody) in the order they first appear, without ``leave_out``."""
+    seen, first = np.unique(agents, return_index=True)
+    keep = (seen >= 0) & (seen != leave_out)
+    return seen[keep][np.argsort(first[keep], kind="stable")].tolist()
 
 
 def _fill(group: list[int], n: int, size: int, rng: np.random.Generator) -> list[int]:
@@ -247,20 +272,6 @@ def _fill(group: list[int], n: int, size: int, rng: np.random.Generator) -> list
     if len(group) < size:
         group = group + [j for j in rng.permutation(n).tolist() if j not in group][: size - len(group)]
     return group
-
-
-def _place_group(plan: list[list[int]], size: int, rng: np.random.Generator) -> list[int]:
-    """Agents that pass one cell closest in time: a random step of a random agent, and who else was there."""
-    a = int(rng.integers(len(plan)))
-    t = int(rng.integers(len(plan[a])))
-    cell = plan[a][t]
-    gaps = []
-    for j, p in enumerate(plan):
-        times = [u for u, c in enumerate(p) if c == cell]
-        if j != a and times:
-            gaps.append((min(abs(u - t) for u in times), float(rng.random()), j))
-    gaps.sort()
-    return _fill([a, *(j for _, _, j in gaps[: size - 1])], len(plan), size, rng)
 
 
 def _shortest_cells(graph: PlanGraph, start: int, goals: list[int]) -> list[int]:

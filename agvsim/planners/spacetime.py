@@ -173,15 +173,19 @@ def plan_path(
     latest = FOREVER if arrive_by is None else arrive_by
     # The final goal is held for good only from the start of its last safe interval, so no
     # path ends earlier: f = max(g + h, home - start_time) stays admissible and consistent, and
-    # breaks the ties among all states that could be home by then towards the goal.
+    # breaks the ties among all states that could be home by then towards the goal. Among equal
+    # f and h the earlier arrival goes first: many arrivals in one safe interval share f = home,
+    # and the interval's state is closed by the first popped, which must be the earliest (it
+    # dominates, since the agent may wait there). Popping the newest first closed states at a
+    # late arrival and lost plans that exist (a goal sequence that had to reach its pick cell on time).
     home = intervals(final_goal)[-1][0] - start_time
     if start_time + h0 > latest or home + start_time > latest:
         return None
-    heap = [(max(h0, home), h0, 0)]
+    heap = [(max(h0, home), h0, start_time, 0)]
     closed: set[int] = set()
     expanded = 0
     while heap:
-        idx = -heapq.heappop(heap)[2]  # ties: smaller h (deeper), then the newest node
+        idx = -heapq.heappop(heap)[3]  # ties: smaller h (deeper), earlier (see above), newest
         c, t, k, hi = cell_of[idx], time_of[idx], k_of[idx], end_of[idx]
         key = (iv_of[idx] * n_goals + k) * n + c
         if key in closed:
@@ -223,7 +227,7 @@ def plan_path(
                 k_of.append(k1)
                 parent.append(idx)
                 g1 = t1 - start_time
-                heapq.heappush(heap, (g1 + h1 if g1 + h1 > home else home, h1, 1 - len(parent)))
+                heapq.heappush(heap, (g1 + h1 if g1 + h1 > home else home, h1, t1, 1 - len(parent)))
     return None
 
 

@@ -11,9 +11,10 @@ import pytest
 from agvsim.cli import main
 from agvsim.layout import Layout
 from agvsim.layout.mapf import mapf_warehouse
-from agvsim.planners import lower_bound, random_instance, validate_plan
+from agvsim.planners import lower_bound, plan_graph, random_instance, validate_plan
 from agvsim.planners.lacam import lacam
 from agvsim.planners.lns import _goal_group, improve, lns_plan
+from agvsim.planners.timetable import TimeTable
 
 
 @pytest.fixture(scope="module")
@@ -60,7 +61,10 @@ def test_the_goal_neighbourhood_is_a_delayed_agent_and_who_passed_its_goal():
     plan = [[0, 1, 2, 3, 2, 2, 3], [10, 11], [5, 5, 5, 4, 4, 3, 4], [6, 6, 6, 6, 3, 7]]
     costs = [len(p) - 1 for p in plan]
     shortest = [3, 1, 6, 5]
-    group = _goal_group(plan, costs, shortest, 3, np.random.default_rng(0))
+    table = TimeTable(plan_graph(Layout.from_rows(["O...", "....", "...S"])), 8)
+    for i, path in enumerate(plan):
+        table.reserve(i, path)
+    group = _goal_group(table, plan, costs, shortest, 3, np.random.default_rng(0))
     assert group == [0, 3, 2]  # the delayed agent first, then its goal's passers, earliest first
 
 
