@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -43,7 +44,9 @@ from .instance import check_instance
 from .lacam import lacam
 from .paths import PlanResult, trim
 from .prioritised import prioritised_plan
-from .timetable import TimeTable
+
+if TYPE_CHECKING:
+    from .timetable import TimeTable
 
 _HEURISTICS = ("random", "delayed", "place", "goal")
 _EXPANSIONS = 20_000
@@ -66,6 +69,8 @@ def improve(
     ``iterations``, ``accepted`` and ``initial_cost``. Raises :class:`~agvsim.planners.paths.PlanError` if ``paths`` is
     not a valid plan of the instance.
     """
+    from .timetable import TimeTable  # Numba takes half a second to import: only when LNS runs
+
     begin = time.perf_counter()
     deadline = begin + time_limit
     starts, goals = check_instance(layout, starts, goal_seqs)
