@@ -5,6 +5,7 @@ one line naming the file and the field."""
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 
@@ -25,6 +26,7 @@ E.......S
 .@@.@@.@.
 S.......E
 """
+CHECKPOINTS = Path(__file__).resolve().parents[1] / "assets" / "checkpoints"
 DELAYS = {"seed": 3, "minDelay": 1, "maxDelay": 3, "eventModel": "poisson", "pDelay": 0.05}
 DOCUMENTED = (
     "actionModel", "teamSize", "agentMaxCounter", "outputSegmentSize", "delayIntervals", "start",
@@ -99,6 +101,31 @@ def test_run_writes_lorr_output_that_replays(tmp_path, capsys):
     assert out["sumOfCost"] == sum(a != "W" for p in out["actualPaths"] for s in parse_path(p) for a in s[5])
     again = play(capsys, path, tmp_path / "again.json")[1]
     assert again == out  # deterministic, bit for bit
+
+
+@pytest.mark.parametrize("shield", [[], ["--shield", "pibt"]])
+def test_a_local_observation_checkpoint_plays_the_problem(tmp_path, capsys, shield):
+    """A checkpoint with no fleet-size or layout dimension runs the problem's own map and team."""
+    path = write_problem(tmp_path)
+    flags = ["--checkpoint", str(CHECKPOINTS / "fleet-shielded-lstm.pt"), *shield]
+    summary, out = play(capsys, path, tmp_path / "out.json", *flags)
+    assert summary["policy"].endswith("fleet-shielded-lstm.pt") and summary["team_size"] == 4
+    assert out["numTaskFinished"] == summary["tasks_finished"] > 0
+    assert all(len(s) == 150 for s in check_paths(load_lorr(path), out))  # valid moves, no conflicts
+    assert play(capsys, path, tmp_path / "again.json", *flags)[1] == out  # deterministic
+
+
+def test_checkpoints_the_problem_cannot_take_are_refused(tmp_path, capsys):
+    path = write_problem(tmp_path)
+    paper = str(CHECKPOINTS / "generalist-5agv-lstm.pt")
+    for flags, needle in [
+        (["--checkpoint", paper], "reads the paper observation, tied to layout 'paper' and 5 AGVs"),
+        (["--checkpoint", paper, "--policy", "pibt"], "--policy and --checkpoint exclude each other"),
+        (["--shield", "pibt"], "--shield"),
+    ]:
+        assert main(["lorr", "run", str(path), "--max-steps", "5", *flags]) == 2
+        lines = capsys.readouterr().err.splitlines()
+        assert len(lines) == 1 and needle in lines[0], lines
 
 
 def test_segments_and_replay_refusals(tmp_path, capsys):
