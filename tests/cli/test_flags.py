@@ -115,6 +115,16 @@ HONOURED = {
         "quiet": "the progress",
         "json": "the output format",
     },
+    "lorr run": {
+        "problem": "the map, team, tasks and delays (a local-observation checkpoint plays them; others are refused)",
+        "policy": "refused beside --checkpoint",
+        "checkpoint": "the actor",
+        "shield": "the actor behind a collision shield",
+        "max_steps": "the ticks simulated (the problem's, not the checkpoint's)",
+        "seed": "the actor's moves",
+        "lorr_out": "where LoRR's output goes",
+        "json": "the output format",
+    },
 }
 CHECKPOINT_COMMANDS = {
     "rollout": ["--episodes", "1"],
