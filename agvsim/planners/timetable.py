@@ -1,21 +1,25 @@
-"""Space-time A* over a dense time table, compiled: the replanning step of LNS for hundreds of agents.
+"""Safe-interval A* over a dense time table, compiled: the replanning step of LNS for hundreds of agents.
 
 LNS (:mod:`agvsim.planners.lns`) spends nearly all its time replanning single agents around the
 rest of the fleet. The safe-interval search of :mod:`agvsim.planners.spacetime` does that in
 plain Python at 10-40 ms a path with 400 agents on the 63 x 161 warehouse, so in the 3 s left after
 the first plan LNS got through a few dozen neighbourhoods. This module keeps the other agents'
-paths as a table, ``occupied[cell, t]`` = the agent there at time ``t`` (or -1), and searches
-``(cell, time, goal index)`` with A* compiled by Numba: the same optimal paths (the table is the
-same reservation set: vertices, swaps, and agents resting at their final cells for good), found
-some tens of times faster, which is what lets LNS sweep a 400-agent plan many times.
+paths as a table, ``occupied[cell, t]`` = the agent there at time ``t`` (or -1), and runs the
+same search over it compiled by Numba: the same optimal costs (the table is the same reservation
+set: vertices, swaps, and agents resting at their final cells for good; a test holds the two
+searches to it), found in about 1 ms, which is what lets LNS sweep a 400-agent plan many times.
+The Python search stays the one the other planners use: they need what the table cannot hold
+(single forbidden moves for CBS, windows, goals held only up to arrival).
 
-The table's last row holds the agents resting at their final cells, and stands for every later
-time: each path is shorter than the table (it grows when one would not be). The search's own
-agent must be able to rest at its final goal for good too: it gets there after the last time
-another agent passes over that cell. States are closed with a stamp per ``(goal index, time,
-cell)`` kept between searches, so no search clears memory; a search also gives up after
-``max_expansions`` states (``None``, as when no path exists) or once its cost would pass
-``max_cost``, which is how LNS stops paying for replans that could not lower the sum of costs.
+The table's last time holds the agents resting at their final cells and stands for every later
+time: each path is shorter than the table (it grows when one would not be). ``changes[cell, t]``
+says when the cell next turns free or taken, so the search steps from one free stretch of a
+cell to the next in one look-up. The search's own agent must be able to rest at its final goal
+for good too: it gets there after the last time another agent passes over that cell. States are
+closed with a stamp per ``(goal index, free stretch, cell)`` kept between searches, so no search
+clears memory. A search gives up (``None``, as when no path exists) after ``max_expansions``
+states, or once its cost would pass ``max_cost``: that is how LNS stops paying for replans that
+could not lower the sum of costs.
 """
 
 from __future__ import annotations
@@ -33,11 +37,12 @@ _GROWTH = 64  # rows added beyond a path that does not fit, so that the table gr
 
 
 class TimeTable:
-    """Every agent's reserved path as ``occupied[cell, t]`` (a cell's times side by side, as the search scans them), and the compiled search around them.
+    """Every agent's reserved path as ``occupied[cell, t]`` (a cell's times side by side, as the
+    search scans them), and the compiled search around them.
 
     Args:
         graph: the layout as the planners search it (successors, one-way lanes respected).
-        horizon: initial rows of the table (grown as paths need).
+        horizon: initial number of times the table holds (grown as paths need).
     """
 
     def __init__(self, graph: PlanGraph, horizon: int = 256):
@@ -121,7 +126,7 @@ class TimeTable:
         return field
 
     def _fit(self, rows: int) -> None:
-        """Grow the table to at least ``rows`` rows; the last row (agents at rest) repeats."""
+        """Grow the table to more than ``rows`` times; its last time (agents at rest) repeats."""
         old = self.occupied
         if rows < old.shape[1]:
             return
@@ -285,10 +290,11 @@ def _search(
                     h1 = fields[k1, c1] + rest[k1]
                     if t1 + h1 >= limit:
                         break  # cannot be home within the limit, and later stretches are later
-                    if (
-                        stamps[(k1 * limit + (hi1 if hi1 < limit else limit - 1)) * n + c1] != stamp
-                        and count < capacity
-                    ):
+                    if stamps[(k1 * limit + (hi1 if hi1 < limit else limit - 1)) * n + c1] != stamp:
+                        if count >= capacity:
+                            return np.zeros(
+                                0, dtype=np.int64
+                            )  # out of node space: give up, as at max_expansions
                         nodes[count, 0], nodes[count, 1], nodes[count, 2], nodes[count, 3] = c1, t1, k1, idx
                         nodes[count, 4] = hi1
                         f1 = t1 + h1
