@@ -9,11 +9,10 @@ search, bounded by what the neighbourhood may still spend (as LaCAM3's refiner d
 1 ms a path with 400 agents on the 63 x 161 warehouse, where the Python search of
 :mod:`agvsim.planners.spacetime` took 10-40 ms, so LNS gets through hundreds of neighbourhoods
 instead of dozens in a 5 s budget. The table also answers who passes a cell when, which the
-neighbourhoods below ask. Four ways of picking
-the neighbourhood and three sizes of it (half, once and twice ``size`` agents) are mixed
-adaptively: the heuristic and the size that have been lowering the cost more per agent
-replanned get picked more (big neighbourhoods pay on sparse random instances, small ones where
-goal sequences share output points).
+neighbourhoods below ask. Four ways of picking the neighbourhood and three sizes of it (half,
+once and twice ``size`` agents) are mixed adaptively: the heuristic and the size that have been
+lowering the cost more per agent replanned get picked more (big neighbourhoods pay on sparse
+random instances, small ones where goal sequences share output points).
 
 - ``random``: agents drawn uniformly;
 - ``delayed``: the agent furthest above its shortest path, plus agents whose paths cross the
@@ -49,7 +48,7 @@ if TYPE_CHECKING:
     from .timetable import TimeTable
 
 _HEURISTICS = ("random", "delayed", "place", "goal")
-_EXPANSIONS = 20_000
+_EXPANSIONS = 20_000  # per replanned agent: a failing search gives up instead of sweeping all space-time
 
 
 def improve(
@@ -86,9 +85,8 @@ def improve(
     sizes = sorted({max(1, min(k, n)) for k in (size // 2, size, 2 * size)})
     weights, size_weights = np.ones(len(_HEURISTICS)), np.ones(len(sizes))
     iterations = accepted = 0
-    table = TimeTable(
-        graph, max(costs, default=0) + 2
-    )  # everybody's paths; a group's are lifted while it replans
+    # Everybody's paths; a group's are lifted while it replans.
+    table = TimeTable(graph, max(costs, default=0) + 2)
     for i, path in enumerate(plan):
         table.reserve(i, path)
     while (
