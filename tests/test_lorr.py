@@ -103,16 +103,21 @@ def test_run_writes_lorr_output_that_replays(tmp_path, capsys):
     assert again == out  # deterministic, bit for bit
 
 
-@pytest.mark.parametrize("shield", [[], ["--shield", "pibt"]])
-def test_a_local_observation_checkpoint_plays_the_problem(tmp_path, capsys, shield):
-    """A checkpoint with no fleet-size or layout dimension runs the problem's own map and team."""
+def test_a_local_observation_checkpoint_plays_the_problem(tmp_path, capsys):
+    """A checkpoint with no fleet-size or layout dimension runs the problem's own map and team,
+    with and without the shield, and it is the checkpoint that moves the robots, not pibt."""
     path = write_problem(tmp_path)
-    flags = ["--checkpoint", str(CHECKPOINTS / "fleet-shielded-lstm.pt"), *shield]
-    summary, out = play(capsys, path, tmp_path / "out.json", *flags)
-    assert summary["policy"].endswith("fleet-shielded-lstm.pt") and summary["team_size"] == 4
-    assert out["numTaskFinished"] == summary["tasks_finished"] > 0
-    assert all(len(s) == 150 for s in check_paths(load_lorr(path), out))  # valid moves, no conflicts
-    assert play(capsys, path, tmp_path / "again.json", *flags)[1] == out  # deterministic
+    problem = load_lorr(path)
+    flags = ["--checkpoint", str(CHECKPOINTS / "fleet-shielded-lstm.pt")]
+    paths = {"pibt": play(capsys, path, tmp_path / "pibt.json")[1]["actualPaths"]}
+    for name, extra in (("learned", []), ("shielded", ["--shield", "pibt"])):
+        summary, out = play(capsys, path, tmp_path / f"{name}.json", *flags, *extra)
+        assert summary["policy"].endswith("fleet-shielded-lstm.pt") and summary["team_size"] == 4
+        assert out["numTaskFinished"] == summary["tasks_finished"] > 0
+        assert all(len(s) == 150 for s in check_paths(problem, out))  # valid moves, no conflicts
+        assert play(capsys, path, tmp_path / "again.json", *flags, *extra)[1] == out  # deterministic
+        paths[name] = out["actualPaths"]
+    assert len({json.dumps(p) for p in paths.values()}) == 3  # three different fleets
 
 
 def test_checkpoints_the_problem_cannot_take_are_refused(tmp_path, capsys):

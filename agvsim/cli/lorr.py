@@ -73,14 +73,14 @@ def lorr_run(
             actor = wrapped(actor, world.config, "async-grid", shield=shield)
         except ValueError as err:
             raise UsageError(str(err)) from None
-    name = actor.name if checkpoint is None else str(checkpoint)
+    label = actor.name if checkpoint is None else str(checkpoint)
     run_episodes(world, actor, episodes=1, seed=seed, stop=Stop(steps=max_steps))
     output = lorr_output(world)
     if out is not None:
         write_text_atomic(out, jsonlib.dumps(output) + "\n")
     summary = {
         "problem": str(problem),
-        "policy": name,
+        "policy": label,
         "seed": seed,
         "team_size": lorr.team_size,
         "ticks": output["makespan"],
@@ -94,4 +94,4 @@ def lorr_run(
         print_json(summary)
         return
     rows = [(key.replace("_", " "), str(value)) for key, value in summary.items() if value is not None]
-    console.print(table(f"LoRR {problem.name}, {name}", ["", "value"], rows))
+    console.print(table(f"LoRR {problem.name}, {label}", ["", "value"], rows))

@@ -135,8 +135,7 @@ class TimeTable:
         grown[:, old.shape[1] :] = old[:, -1:]
         self.occupied = grown
         self.changes = np.empty_like(grown)
-        for c in range(grown.shape[0]):
-            _mark_changes(grown, self.changes, c, grown.shape[1] - 1, 0)
+        _mark_all(grown, self.changes)
 
 
 @njit(cache=True)
@@ -166,6 +165,12 @@ def _first(path, c):
         if path[t] == c:
             return t
     return path.size
+
+
+@njit(cache=True)
+def _mark_all(occupied, changes):
+    for c in range(occupied.shape[0]):
+        _mark_changes(occupied, changes, c, occupied.shape[1] - 1, 0)
 
 
 @njit(cache=True)
